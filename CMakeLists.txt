@@ -1,0 +1,57 @@
+cmake_minimum_required(VERSION 3.25)
+project(xmap VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "" FORCE)
+endif()
+
+option(XMAP_WERROR "Treat warnings as errors" OFF)
+option(XMAP_ASAN "Build with AddressSanitizer" OFF)
+option(XMAP_UBSAN "Build with UndefinedBehaviorSanitizer" OFF)
+option(XMAP_TSAN "Build with ThreadSanitizer" OFF)
+option(XMAP_BUILD_TESTS "Build the tests and benchmarks" ON)
+
+# Every target of ours links this for its warnings and sanitizer flags.
+add_library(xmap_warnings INTERFACE)
+target_compile_options(xmap_warnings INTERFACE
+  -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wold-style-cast
+  -Wcast-align -Woverloaded-virtual
+  $<$<BOOL:${XMAP_WERROR}>:-Werror>)
+set(xmap_sanitizers "")
+if(XMAP_ASAN)
+  list(APPEND xmap_sanitizers address)
+endif()
+if(XMAP_UBSAN)
+  list(APPEND xmap_sanitizers undefined)
+endif()
+if(XMAP_TSAN)
+  list(APPEND xmap_sanitizers thread)
+endif()
+if(xmap_sanitizers)
+  list(JOIN xmap_sanitizers "," xmap_san)
+  target_compile_options(xmap_warnings INTERFACE -fsanitize=${xmap_san} -fno-omit-frame-pointer
+    -fno-sanitize-recover=undefined)
+  target_link_options(xmap_warnings INTERFACE -fsanitize=${xmap_san})
+endif()
+
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBGIT2 REQUIRED IMPORTED_TARGET libgit2>=1.5)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(fmt REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3.11 REQUIRED)
+find_package(simdjson REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(ZLIB REQUIRED)
+
+add_subdirectory(libxmap)
+add_subdirectory(cli)
+
+if(XMAP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

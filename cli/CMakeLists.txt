@@ -1,0 +1,22 @@
+add_library(xmap_cli STATIC
+  common.cpp
+  cmd_init.cpp
+  cmd_record.cpp
+  cmd_delete.cpp
+  cmd_revert.cpp
+  cmd_log.cpp
+  cmd_show.cpp
+  cmd_state.cpp
+  cmd_stats.cpp
+  cmd_diff.cpp
+  cmd_export.cpp
+  cmd_fsck.cpp)
+target_include_directories(xmap_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(xmap_cli PUBLIC XMAP_VERSION="${PROJECT_VERSION}")
+target_link_libraries(xmap_cli PUBLIC xmap CLI11::CLI11 nlohmann_json::nlohmann_json
+  PRIVATE xmap_warnings)
+
+add_executable(xmap_exe main.cpp)
+set_target_properties(xmap_exe PROPERTIES OUTPUT_NAME xmap RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+target_link_libraries(xmap_exe PRIVATE xmap_cli xmap_warnings)
+install(TARGETS xmap_exe RUNTIME DESTINATION bin)

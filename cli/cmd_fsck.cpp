@@ -1,0 +1,40 @@
+// xmap fsck: the integrity battery on a state.
+#include "common.h"
+#include "xmap/merge/fsck.h"
+
+namespace xmap::cli {
+namespace {
+
+struct FsckArgs {
+  std::string rev;
+  bool json = false;
+};
+
+int run_fsck(Context& ctx, const FsckArgs& a) {
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Oid c, resolve_rev(repo, a.rev));
+  XMAP_ASSIGN_OR_REPORT(CommitInfo info, repo.read_commit(c));
+  XMAP_ASSIGN_OR_REPORT(FsckReport r, fsck_state(repo, info.tree));
+  if (a.json) {
+    nlohmann::json problems = nlohmann::json::array();
+    for (const auto& p : r.problems) problems.push_back({{"id", p.id}, {"object", p.object}, {"message", p.message}});
+    nlohmann::json j = {{"ok", r.ok()}, {"problems", problems}, {"components", r.components}};
+    *ctx.out << j.dump() << "\n";
+  } else {
+    for (const auto& p : r.problems) *ctx.out << p.id << " " << p.object << ": " << p.message << "\n";
+    *ctx.out << "components " << r.components << "\n";
+  }
+  return r.ok() ? kExitOk : kExitRefused;
+}
+
+}  // namespace
+
+void setup_fsck(CLI::App& app, Context& ctx) {
+  auto a = std::make_shared<FsckArgs>();
+  CLI::App* cmd = app.add_subcommand("fsck", "Check the integrity of a map state");
+  cmd->add_option("REV", a->rev, "Revision (default HEAD)");
+  cmd->add_flag("--json", a->json, "Print JSON");
+  cmd->callback([a, &ctx] { ctx.exit_code = run_fsck(ctx, *a); });
+}
+
+}  // namespace xmap::cli

@@ -1,0 +1,42 @@
+// xmap init: create a bare xmap repository with the canonical root commit.
+#include <filesystem>
+
+#include "common.h"
+
+namespace xmap::cli {
+namespace {
+
+struct InitArgs {
+  std::string dir = ".";
+  int fanout = 2;
+  std::string agent;
+};
+
+int run_init(Context& ctx, const InitArgs& a) {
+  std::filesystem::path path = a.dir;
+  if (path.is_relative()) path = std::filesystem::path(ctx.dir) / path;
+  InitOptions opts;
+  opts.format.fanout = a.fanout;
+  opts.agent = a.agent;
+  auto repo = Repository::init(path.string(), opts);
+  if (!repo.ok()) {
+    if (repo.status().code() == Code::conflict) return report(ctx, Status(Code::io, repo.status().message()));
+    return report(ctx, repo.status());
+  }
+  *ctx.out << "Initialized empty xmap repository in " << repo->git_dir() << "\n";
+  return kExitOk;
+}
+
+}  // namespace
+
+void setup_init(CLI::App& app, Context& ctx) {
+  auto a = std::make_shared<InitArgs>();
+  CLI::App* cmd = app.add_subcommand("init", "Create an empty xmap repository");
+  cmd->add_option("--fanout", a->fanout, "Directory levels above each node blob, 0..3 (default 2)")
+      ->check(CLI::Range(0, 3));
+  cmd->add_option("--agent", a->agent, "Default recording agent (config xmap.agent)");
+  cmd->add_option("DIR", a->dir, "Where to create it (default .)");
+  cmd->callback([a, &ctx] { ctx.exit_code = run_init(ctx, *a); });
+}
+
+}  // namespace xmap::cli

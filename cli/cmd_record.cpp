@@ -1,0 +1,67 @@
+// xmap record: one patch from a JSON-lines file.
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+
+#include "common.h"
+#include "xmap/model/jsonl.h"
+
+namespace xmap::cli {
+namespace {
+
+struct RecordArgs {
+  std::string nodes;
+  std::string message;
+  std::string agent;
+  bool json = false;
+};
+
+Result<std::string> read_input(const std::string& name) {
+  int fd = name == "-" ? 0 : ::open(name.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return Error(Code::invalid, "unable to open '{}': {}", name, std::strerror(errno));
+  std::string data;
+  struct stat st {};
+  if (::fstat(fd, &st) == 0 && S_ISREG(st.st_mode)) data.reserve(size_t(st.st_size) + kJsonPadding);
+  char buf[1 << 16];
+  for (;;) {
+    ssize_t n = ::read(fd, buf, sizeof buf);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      int e = errno;
+      if (fd) ::close(fd);
+      return Error(Code::invalid, "unable to read '{}': {}", name, std::strerror(e));
+    }
+    if (n == 0) break;
+    data.append(buf, size_t(n));
+  }
+  if (fd) ::close(fd);
+  return make_padded(std::move(data));
+}
+
+int run_record(Context& ctx, const RecordArgs& a) {
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(PatchOptions opts, patch_options(ctx, repo, a.agent, a.message));
+  XMAP_ASSIGN_OR_REPORT(std::string text, read_input(a.nodes));
+  std::string source = a.nodes == "-" ? "<stdin>" : a.nodes;
+  XMAP_ASSIGN_OR_REPORT(PatchInput patch, parse_patch_jsonl(text, source, opts.agent));
+  XMAP_ASSIGN_OR_REPORT(PatchResult r, record_patch(repo, patch, source, opts));
+  print_patch_result(ctx, r, a.json);
+  return kExitOk;
+}
+
+}  // namespace
+
+void setup_record(CLI::App& app, Context& ctx) {
+  auto a = std::make_shared<RecordArgs>();
+  CLI::App* cmd = app.add_subcommand("record", "Record a patch from JSON lines");
+  cmd->add_option("--nodes", a->nodes, "JSON-lines file of nodes and deletions (- for stdin)")->required();
+  cmd->add_option("-m,--message", a->message, "Subject of the patch");
+  cmd->add_option("--agent", a->agent, "Recording agent");
+  cmd->add_flag("--json", a->json, "Print the result as JSON");
+  cmd->callback([a, &ctx] { ctx.exit_code = run_record(ctx, *a); });
+}
+
+}  // namespace xmap::cli

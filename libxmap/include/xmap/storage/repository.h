@@ -1,0 +1,164 @@
+// An xmap repository: a standard git repository (bare by default) whose commits are patches and
+// whose trees are map states (xmap-format(5)). Only this module touches libgit2.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "xmap/model/node.h"
+#include "xmap/status.h"
+
+namespace xmap {
+
+struct Oid {
+  std::array<uint8_t, 20> bytes{};
+  static std::optional<Oid> parse(std::string_view hex);
+  std::string hex() const;
+  std::string short_hex(size_t n = 12) const { return hex().substr(0, n); }
+  auto operator<=>(const Oid&) const = default;
+  bool operator==(const Oid&) const = default;
+};
+
+// Fixed when the repository is created; stored in the `format` blob of every state.
+struct Format {
+  int version = 1;
+  int fanout = 2;  // directory levels above each node blob, 0..3
+  std::string serialize() const;
+  static Result<Format> parse(std::string_view text);
+  bool operator==(const Format&) const = default;
+};
+
+// Derived counts kept in the `summary` blob so that stats cost O(1).
+struct Summary {
+  uint64_t nodes = 0, edges = 0, tombstones = 0, bytes = 0;
+  std::string serialize() const;
+  static Result<Summary> parse(std::string_view text);
+  bool operator==(const Summary&) const = default;
+};
+
+struct Signature {
+  std::string name, email;
+  int64_t time = 0;        // unix seconds
+  int offset_minutes = 0;  // east of UTC
+};
+
+struct CommitInfo {
+  Oid id;
+  std::vector<Oid> parents;
+  Oid tree;  // the state id
+  Signature author, committer;
+  std::string message;
+  // Trailer value of the message ("Xmap-Inserted" -> "3"), empty when absent.
+  std::string trailer(std::string_view key) const;
+};
+
+// Where a path sits in the state tree.
+enum class EntryKind { node, tombstone };
+
+// One change to a state: set (blob) or remove (nullopt) the entry of `id`.
+struct StateEdit {
+  EntryKind kind;
+  Uuid id;
+  std::optional<Oid> blob;
+};
+
+struct InitOptions {
+  Format format;
+  std::string agent;  // stored as xmap.agent when non-empty
+};
+
+// A pack of new objects in progress. Objects become visible only after flush(), all at once,
+// in one fsynced pack: either every object of a write lands or none does.
+class WriteBatch {
+ public:
+  virtual ~WriteBatch() = default;
+  virtual Oid add_blob(std::string_view data) = 0;
+  // The tree of `base` (a state) with the edits applied and `summary` as its summary blob.
+  // Rewrites only the touched subtrees. Edits name each id at most once.
+  virtual Result<Oid> edit_state(const Oid& base, std::span<const StateEdit> edits,
+                                 const Summary& summary) = 0;
+  virtual Oid add_commit(const Oid& tree, std::span<const Oid> parents, const Signature& author,
+                         const Signature& committer, std::string_view message) = 0;
+  // Writes the pack and its index, fsyncs both and the directory, makes them visible.
+  virtual Status flush() = 0;
+};
+
+// A raw change between two states, from a walk that skips equal subtrees: O(change), not
+// O(map) (libgit2's tree diff visits every entry).
+struct RawChange {
+  EntryKind kind;
+  Uuid id;
+  std::optional<Oid> old_blob, new_blob;
+};
+
+class Repository {
+ public:
+  // Creates a bare xmap repository at `path` with the canonical root commit. Refuses an
+  // existing git repository (Code::conflict).
+  static Result<Repository> init(const std::string& path, const InitOptions& options);
+  // Opens the repository at or above `path` (as git discovers). Code::not_repository when there
+  // is none or it holds no xmap state.
+  static Result<Repository> open(const std::string& path);
+
+  Repository(Repository&&) noexcept;
+  Repository& operator=(Repository&&) noexcept;
+  ~Repository();
+
+  const Format& format() const;
+  // The git directory (the repository itself when bare).
+  std::string git_dir() const;
+
+  // A revision in git's syntax (HEAD~1, ids, ref names) to a commit. Code::not_found otherwise.
+  Result<Oid> resolve(std::string_view rev) const;
+  Result<Oid> head() const;
+  Result<CommitInfo> read_commit(const Oid& commit) const;
+  // Commits reachable from `from`, newest first (git's default order), at most `limit`.
+  Result<std::vector<Oid>> history(const Oid& from, size_t limit) const;
+
+  Result<Summary> summary(const Oid& state) const;
+  // The blob of a node or tombstone in a state, nullopt when absent.
+  Result<std::optional<Oid>> entry(const Oid& state, EntryKind kind, const Uuid& id) const;
+  Result<std::string> read_blob(const Oid& blob) const;
+  Result<Node> read_node(const Oid& blob) const;
+  Result<Tombstone> read_tombstone(const Oid& blob) const;
+
+  // Calls `visit` for every node (or tombstone) blob of a state, in path order. Corruption when
+  // the tree holds an entry a state may not hold.
+  Status for_each(const Oid& state, EntryKind kind,
+                  const std::function<Status(const Uuid&, const Oid&)>& visit) const;
+  Status diff_states(const Oid& a, const Oid& b, std::vector<RawChange>& out) const;
+
+  // The entries of any tree object as stored, whatever their modes (for fsck).
+  struct TreeItem {
+    std::string name;
+    uint32_t mode;
+    Oid id;
+  };
+  Result<std::vector<TreeItem>> list_tree(const Oid& tree) const;
+
+  std::unique_ptr<WriteBatch> begin_write();
+  // Moves the current branch from `expected` to `target` by compare-and-swap: Code::
+  // not_fast_forward when another writer moved it first, Code::locked when its lock is held.
+  Status update_head(const Oid& expected, const Oid& target, std::string_view reflog_message);
+
+  // Repository configuration (git config), empty when unset.
+  std::string config_string(const std::string& key) const;
+
+  struct Impl;
+
+ private:
+  explicit Repository(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+// The path of an entry below the root, e.g. "nodes/1f/a0/<uuid>" for fan-out 2.
+std::string entry_path(const Format& format, EntryKind kind, const Uuid& id);
+
+}  // namespace xmap

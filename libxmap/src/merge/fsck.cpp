@@ -1,0 +1,215 @@
+#include "xmap/merge/fsck.h"
+
+#include <algorithm>
+#include <numeric>
+#include <unordered_map>
+
+#include "xmap/model/codec.h"
+
+namespace xmap {
+namespace {
+
+struct UnionFind {
+  std::vector<size_t> parent;
+  explicit UnionFind(size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
+  size_t find(size_t x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  }
+  void unite(size_t a, size_t b) { parent[find(a)] = find(b); }
+};
+
+bool is_fanout_dir(std::string_view name) {
+  return name.size() == 2 && std::all_of(name.begin(), name.end(), [](char c) {
+           return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f');
+         });
+}
+
+constexpr uint32_t kBlob = 0100644, kTree = 040000;
+
+class Checker {
+ public:
+  Checker(const Repository& repo, FsckReport& report) : repo_(repo), report_(report) {}
+
+  void problem(std::string id, std::string object, std::string message) {
+    report_.problems.push_back({std::move(id), std::move(object), std::move(message)});
+  }
+
+  // Walks nodes/ or tombstones/, reporting every entry that a state may not hold and
+  // collecting the well-placed leaves.
+  Status walk(const Oid& tree, int depth, const std::string& where, EntryKind kind,
+              std::vector<std::pair<Uuid, Oid>>& leaves) {
+    XMAP_ASSIGN(auto entries, repo_.list_tree(tree));
+    if (entries.empty()) problem("bad-path", where, "empty directory");
+    for (const auto& e : entries) {
+      std::string path = where + e.name;
+      if (depth > 0) {
+        if (!is_fanout_dir(e.name)) { problem("bad-path", path, "not a fan-out directory"); continue; }
+        if (e.mode != kTree) { problem("bad-mode", path, fmt::format("mode {:o}, want a directory", e.mode)); continue; }
+        XMAP_TRY(walk(e.id, depth - 1, path + "/", kind, leaves));
+        continue;
+      }
+      auto id = Uuid::parse(e.name);
+      if (!id || id->to_string() != e.name) { problem("bad-path", path, "not a canonical UUID"); continue; }
+      if (e.mode != kBlob) { problem("bad-mode", path, fmt::format("mode {:o}, want 100644", e.mode)); continue; }
+      if (entry_path(repo_.format(), kind, *id) != path) {
+        problem("path-mismatch", path, fmt::format("belongs at '{}'", entry_path(repo_.format(), kind, *id)));
+        continue;
+      }
+      leaves.emplace_back(*id, e.id);
+    }
+    return Status::Ok();
+  }
+
+ private:
+  const Repository& repo_;
+  FsckReport& report_;
+};
+
+}  // namespace
+
+Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
+  FsckReport report;
+  Checker check(repo, report);
+  const Format& format = repo.format();
+
+  XMAP_ASSIGN(auto root, repo.list_tree(state));
+  std::optional<Oid> format_blob, summary_blob, nodes_tree, tombs_tree;
+  for (const auto& e : root) {
+    auto expect = [&](uint32_t mode, std::optional<Oid>& slot) {
+      if (e.mode != mode) check.problem("bad-mode", e.name, fmt::format("mode {:o}", e.mode));
+      else slot = e.id;
+    };
+    if (e.name == "format") expect(kBlob, format_blob);
+    else if (e.name == "summary") expect(kBlob, summary_blob);
+    else if (e.name == "nodes") expect(kTree, nodes_tree);
+    else if (e.name == "tombstones") expect(kTree, tombs_tree);
+    else check.problem("bad-path", e.name, "not part of an xmap state");
+  }
+  if (!format_blob) {
+    check.problem("bad-format", "format", "missing");
+  } else {
+    XMAP_ASSIGN(std::string text, repo.read_blob(*format_blob));
+    auto f = Format::parse(text);
+    if (!f.ok()) check.problem("bad-format", "format", f.status().message());
+    else if (!(*f == format)) check.problem("bad-format", "format", "differs from the repository's format");
+  }
+  std::optional<Summary> stored;
+  if (!summary_blob) {
+    check.problem("bad-summary", "summary", "missing");
+  } else {
+    XMAP_ASSIGN(std::string text, repo.read_blob(*summary_blob));
+    auto s = Summary::parse(text);
+    if (!s.ok()) check.problem("bad-summary", "summary", s.status().message());
+    else stored = *s;
+  }
+
+  std::vector<std::pair<Uuid, Oid>> node_leaves, tomb_leaves;
+  if (nodes_tree) XMAP_TRY(check.walk(*nodes_tree, format.fanout, "nodes/", EntryKind::node, node_leaves));
+  if (tombs_tree) XMAP_TRY(check.walk(*tombs_tree, format.fanout, "tombstones/", EntryKind::tombstone, tomb_leaves));
+
+  Summary counted;
+  std::unordered_map<Uuid, size_t, UuidHash> index;  // live node -> position
+  std::vector<std::pair<Uuid, std::vector<Uuid>>> nodes;
+  for (const auto& [id, blob] : node_leaves) {
+    std::string path = entry_path(format, EntryKind::node, id);
+    XMAP_ASSIGN(std::string data, repo.read_blob(blob));
+    counted.bytes += data.size();
+    auto node = decode_node(std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size()));
+    if (!node.ok()) {
+      const std::string& m = node.status().message();
+      check.problem(m.rfind("bad pose: ", 0) == 0 ? "bad-pose" : "bad-blob", path, m);
+      continue;
+    }
+    if (encode(*node) != data) check.problem("noncanonical-blob", path, "re-encoding gives other bytes");
+    if (node->id != id) {
+      check.problem("path-mismatch", path, fmt::format("blob holds node {}", node->id.to_string()));
+      continue;
+    }
+    counted.nodes += 1;
+    counted.edges += node->edges.size();
+    std::vector<Uuid> targets;
+    for (const Edge& e : node->edges) targets.push_back(e.to);
+    index.emplace(id, nodes.size());
+    nodes.emplace_back(id, std::move(targets));
+  }
+
+  std::unordered_map<Uuid, Tombstone, UuidHash> tombs;
+  for (const auto& [id, blob] : tomb_leaves) {
+    std::string path = entry_path(format, EntryKind::tombstone, id);
+    XMAP_ASSIGN(std::string data, repo.read_blob(blob));
+    counted.bytes += data.size();
+    counted.tombstones += 1;
+    auto t = decode_tombstone(std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size()));
+    if (!t.ok()) {
+      const std::string& m = t.status().message();
+      check.problem(m.rfind("bad pose: ", 0) == 0 ? "bad-pose" : "bad-tombstone", path, m);
+      continue;
+    }
+    if (encode(*t) != data) check.problem("noncanonical-blob", path, "re-encoding gives other bytes");
+    if (t->id != id) {
+      check.problem("path-mismatch", path, fmt::format("blob holds node {}", t->id.to_string()));
+      continue;
+    }
+    if (index.count(id)) check.problem("live-and-tombstoned", path, "the node is also live");
+    tombs.emplace(id, std::move(*t));
+  }
+
+  // Every supersession chain ends at a live node, without cycles. Resolves an id to the live
+  // node it stands for now, or nullopt (deleted, or broken chain: reported once per tombstone).
+  auto resolve = [&](Uuid id) -> std::optional<Uuid> {
+    for (size_t steps = 0; steps <= tombs.size(); ++steps) {
+      if (index.count(id)) return id;
+      auto it = tombs.find(id);
+      if (it == tombs.end() || !it->second.superseded) return std::nullopt;
+      id = it->second.superseded->by;
+    }
+    return std::nullopt;
+  };
+  for (const auto& [id, t] : tombs) {
+    if (!t.superseded) continue;
+    std::string path = entry_path(format, EntryKind::tombstone, id);
+    Uuid at = t.superseded->by;
+    size_t steps = 0;
+    while (!index.count(at) && steps <= tombs.size()) {
+      auto it = tombs.find(at);
+      if (it == tombs.end()) {
+        check.problem("bad-tombstone", path, fmt::format("superseded by {}, which this state does not hold", at.to_string()));
+        break;
+      }
+      if (!it->second.superseded) {
+        check.problem("bad-tombstone", path, fmt::format("supersession chain ends at deleted node {}", at.to_string()));
+        break;
+      }
+      at = it->second.superseded->by;
+      ++steps;
+    }
+    if (steps > tombs.size()) check.problem("supersession-cycle", path, "supersession chain never reaches a live node");
+  }
+
+  UnionFind uf(nodes.size());
+  for (size_t i = 0; i < nodes.size(); ++i) {
+    for (const Uuid& to : nodes[i].second) {
+      if (index.count(to)) { uf.unite(i, index[to]); continue; }
+      if (!tombs.count(to)) {
+        check.problem("dangling-edge", entry_path(format, EntryKind::node, nodes[i].first),
+                      fmt::format("edge to {}, which is neither live nor tombstoned", to.to_string()));
+        continue;
+      }
+      if (auto now = resolve(to)) uf.unite(i, index[*now]);
+    }
+  }
+  for (size_t i = 0; i < nodes.size(); ++i)
+    if (uf.find(i) == i) ++report.components;
+
+  if (stored && !(*stored == counted))
+    check.problem("bad-summary", "summary",
+                  fmt::format("says {} nodes, {} edges, {} tombstones, {} bytes; the state holds {}, {}, {}, {}",
+                              stored->nodes, stored->edges, stored->tombstones, stored->bytes, counted.nodes,
+                              counted.edges, counted.tombstones, counted.bytes));
+  report.nodes = counted.nodes;
+  report.tombstones = counted.tombstones;
+  return report;
+}
+
+}  // namespace xmap

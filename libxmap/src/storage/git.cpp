@@ -1,0 +1,35 @@
+#include "git.h"
+
+#include <mutex>
+
+namespace xmap::git {
+
+void ensure_init() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    git_libgit2_init();
+    // Refs and their logs are fsynced, as git's core.fsync does; objects go into packs that
+    // the pack writer fsyncs itself.
+    git_libgit2_opts(GIT_OPT_ENABLE_FSYNC_GITDIR, 1);
+    // We validate every object we write ourselves; re-reading each referenced object's header
+    // on creation costs ten times the write.
+    git_libgit2_opts(GIT_OPT_ENABLE_STRICT_OBJECT_CREATION, 0);
+  });
+}
+
+Status error(int rc, std::string_view what) {
+  const git_error* e = git_error_last();
+  std::string msg = e && e->message ? e->message : "unknown libgit2 error";
+  Code code = Code::io;
+  switch (rc) {
+    case GIT_ENOTFOUND: code = Code::not_found; break;
+    case GIT_ELOCKED: code = Code::locked; break;
+    case GIT_EMODIFIED: code = Code::not_fast_forward; break;
+    case GIT_EEXISTS: code = Code::conflict; break;
+    case GIT_EINVALIDSPEC: case GIT_EAMBIGUOUS: code = Code::not_found; break;
+    default: break;
+  }
+  return Status(code, fmt::format("{}: {}", what, msg));
+}
+
+}  // namespace xmap::git

@@ -1,0 +1,170 @@
+#include "pack_writer.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+
+#include "xmap/hex.h"
+
+namespace xmap {
+namespace {
+
+const char* type_name(ObjectType t) {
+  switch (t) {
+    case ObjectType::commit: return "commit";
+    case ObjectType::tree: return "tree";
+    case ObjectType::blob: return "blob";
+  }
+  return "";
+}
+
+Status errno_status(std::string_view what, const std::string& path) {
+  return Error(Code::io, "{} '{}': {}", what, path, std::strerror(errno));
+}
+
+Status write_all(int fd, const void* data, size_t size, const std::string& path) {
+  const char* p = static_cast<const char*>(data);
+  while (size) {
+    ssize_t n = ::write(fd, p, size);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return errno_status("unable to write", path);
+    }
+    p += n;
+    size -= size_t(n);
+  }
+  return Status::Ok();
+}
+
+// Writes `parts` to a new temporary file in `dir`, fsyncs it and renames it to `final_path`.
+Status write_durably(const std::string& dir, const std::string& final_path,
+                     std::initializer_list<std::string_view> parts) {
+  std::string tmp = dir + "/tmp_xmap_XXXXXX";
+  int fd = ::mkstemp(tmp.data());
+  if (fd < 0) return errno_status("unable to create", tmp);
+  Status s;
+  for (std::string_view part : parts)
+    if (s.ok()) s = write_all(fd, part.data(), part.size(), tmp);
+  if (s.ok() && ::fsync(fd) != 0) s = errno_status("unable to fsync", tmp);
+  if (s.ok() && ::fchmod(fd, 0444) != 0) s = errno_status("unable to chmod", tmp);
+  if (::close(fd) != 0 && s.ok()) s = errno_status("unable to close", tmp);
+  if (s.ok() && ::rename(tmp.c_str(), final_path.c_str()) != 0) s = errno_status("unable to rename", tmp);
+  if (!s.ok()) ::unlink(tmp.c_str());
+  return s;
+}
+
+void put_be32(std::string& out, uint32_t v) {
+  char b[4] = {char(v >> 24), char(v >> 16), char(v >> 8), char(v)};
+  out.append(b, 4);
+}
+
+}  // namespace
+
+Oid hash_object(ObjectType type, std::string_view data) {
+  char header[32];
+  int n = std::snprintf(header, sizeof header, "%s %zu", type_name(type), data.size());
+  Sha1Hasher h;
+  h.update(header, size_t(n) + 1);  // including the NUL
+  h.update(data.data(), data.size());
+  Oid o;
+  o.bytes = h.finish();
+  return o;
+}
+
+PackWriter::PackWriter(std::string pack_dir, std::function<bool(const Oid&)> exists)
+    : pack_dir_(std::move(pack_dir)), exists_(std::move(exists)) {}
+
+Oid PackWriter::add(ObjectType type, std::string_view data) {
+  Oid id = hash_object(type, data);
+  add(type, data, id);
+  return id;
+}
+
+void PackWriter::add(ObjectType type, std::string_view data, const Oid& id) {
+  if (!seen_.insert(id).second || exists_(id)) return;
+  size_t start = body_.size();
+  // Entry header: type and size, little-endian base-128 with the type in the first byte.
+  uint64_t size = data.size();
+  uint8_t c = static_cast<uint8_t>((uint8_t(type) << 4) | (size & 15));
+  size >>= 4;
+  while (size) {
+    body_.push_back(static_cast<char>(c | 0x80));
+    c = size & 0x7f;
+    size >>= 7;
+  }
+  body_.push_back(static_cast<char>(c));
+  // Descriptors do not compress; small objects (trees, small nodes) do a little, cheaply.
+  int level = data.size() > 4096 ? Z_NO_COMPRESSION : Z_BEST_SPEED;
+  uLongf bound = compressBound(data.size());
+  size_t at = body_.size();
+  body_.resize(at + bound);
+  uLongf out_len = bound;
+  int rc = compress2(reinterpret_cast<Bytef*>(body_.data() + at), &out_len,
+                     reinterpret_cast<const Bytef*>(data.data()), data.size(), level);
+  if (rc != Z_OK) throw std::bad_alloc();  // only Z_MEM_ERROR is possible with a sized buffer
+  body_.resize(at + out_len);
+  uint32_t crc = static_cast<uint32_t>(
+      crc32(0, reinterpret_cast<const Bytef*>(body_.data() + start), uInt(body_.size() - start)));
+  entries_.push_back({id, 12 + start, crc});
+}
+
+Status PackWriter::finish(std::string* name) {
+  if (entries_.empty()) return Status::Ok();
+  std::string header = "PACK";
+  put_be32(header, 2);
+  put_be32(header, static_cast<uint32_t>(entries_.size()));
+  Sha1Hasher ph;
+  ph.update(header.data(), header.size());
+  ph.update(body_.data(), body_.size());
+  Sha1 pack_sum = ph.finish();
+  std::string base = pack_dir_ + "/pack-" + to_hex(pack_sum);
+
+  // Index v2: magic, version, fan-out, sorted ids, CRCs, offsets, large offsets, checksums.
+  std::sort(entries_.begin(), entries_.end(), [](const Entry& a, const Entry& b) { return a.id < b.id; });
+  std::string idx = "\377tOc";
+  put_be32(idx, 2);
+  size_t k = 0;
+  for (int b = 0; b < 256; ++b) {
+    while (k < entries_.size() && entries_[k].id.bytes[0] <= b) ++k;
+    put_be32(idx, static_cast<uint32_t>(k));
+  }
+  for (const Entry& e : entries_) idx.append(reinterpret_cast<const char*>(e.id.bytes.data()), 20);
+  for (const Entry& e : entries_) put_be32(idx, e.crc);
+  std::vector<uint64_t> large;
+  for (const Entry& e : entries_) {
+    if (e.offset < 0x80000000ULL) {
+      put_be32(idx, static_cast<uint32_t>(e.offset));
+    } else {
+      put_be32(idx, static_cast<uint32_t>(0x80000000u | large.size()));
+      large.push_back(e.offset);
+    }
+  }
+  for (uint64_t off : large) {
+    put_be32(idx, static_cast<uint32_t>(off >> 32));
+    put_be32(idx, static_cast<uint32_t>(off));
+  }
+  idx.append(reinterpret_cast<const char*>(pack_sum.data()), 20);
+  Sha1 idx_sum = sha1(std::span(reinterpret_cast<const uint8_t*>(idx.data()), idx.size()));
+  idx.append(reinterpret_cast<const char*>(idx_sum.data()), 20);
+
+  std::string_view sum(reinterpret_cast<const char*>(pack_sum.data()), 20);
+  // The pack lands before its index: readers find packs by their .idx.
+  XMAP_TRY(write_durably(pack_dir_, base + ".pack", {header, body_, sum}));
+  XMAP_TRY(write_durably(pack_dir_, base + ".idx", {idx}));
+  int dfd = ::open(pack_dir_.c_str(), O_RDONLY | O_DIRECTORY);
+  if (dfd < 0) return errno_status("unable to open", pack_dir_);
+  int rc = ::fsync(dfd);
+  ::close(dfd);
+  if (rc != 0) return errno_status("unable to fsync", pack_dir_);
+  if (name) *name = base;
+  body_.clear();
+  entries_.clear();
+  return Status::Ok();
+}
+
+}  // namespace xmap

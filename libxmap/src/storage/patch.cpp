@@ -1,0 +1,164 @@
+#include "xmap/storage/patch.h"
+
+#include <unordered_map>
+#include <unordered_set>
+
+#include "xmap/model/codec.h"
+
+namespace xmap {
+namespace {
+
+void add_signed(uint64_t& v, int sign, uint64_t amount) {
+  v = sign > 0 ? v + amount : v - amount;
+}
+
+}  // namespace
+
+std::string patch_message(std::string_view subject, std::string_view agent, size_t inserted,
+                          size_t deleted) {
+  return fmt::format("{}\n\nXmap-Agent: {}\nXmap-Inserted: {}\nXmap-Deleted: {}\n", subject, agent,
+                     inserted, deleted);
+}
+
+Status account(const Repository& repo, EntryKind kind, const Oid& blob, int sign, Summary& s) {
+  XMAP_ASSIGN(std::string data, repo.read_blob(blob));
+  std::span bytes(reinterpret_cast<const uint8_t*>(data.data()), data.size());
+  add_signed(s.bytes, sign, data.size());
+  if (kind == EntryKind::tombstone) {
+    add_signed(s.tombstones, sign, 1);
+    return Status::Ok();
+  }
+  auto node = decode_node(bytes);
+  if (!node.ok()) return node.status().with_context(fmt::format("node blob {}: ", blob.hex()));
+  add_signed(s.nodes, sign, 1);
+  add_signed(s.edges, sign, node->edges.size());
+  return Status::Ok();
+}
+
+Result<CommitInfo> commit_and_advance(Repository& repo, WriteBatch& batch, const Oid& tree,
+                                      std::span<const Oid> parents, const PatchOptions& options,
+                                      const std::string& message) {
+  Signature sig{options.agent, options.agent + "@xmap", options.time, options.offset_minutes};
+  Oid commit = batch.add_commit(tree, parents, sig, sig, message);
+  XMAP_TRY(batch.flush());
+  std::string subject = message.substr(0, message.find('\n'));
+  XMAP_TRY(repo.update_head(parents[0], commit, "xmap: " + subject));
+  return repo.read_commit(commit);
+}
+
+Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std::string_view source,
+                                 const PatchOptions& options) {
+  if (patch.empty()) return Error(Code::invalid, "{}: nothing to record", source);
+  if (!valid_agent_name(options.agent)) return Error(Code::invalid, "bad agent name '{}'", options.agent);
+  XMAP_ASSIGN(Oid head, repo.head());
+  XMAP_ASSIGN(CommitInfo parent, repo.read_commit(head));
+  const Oid& base = parent.tree;
+  XMAP_ASSIGN(Summary summary, repo.summary(base));
+
+  auto at = [&](size_t line) { return fmt::format("{}:{}: ", source, line); };
+  // What the base state holds of an id, looked up once.
+  struct Held { std::optional<Oid> node, tomb; };
+  std::unordered_map<Uuid, Held, UuidHash> held;
+  auto lookup = [&](const Uuid& id) -> Result<Held> {
+    auto it = held.find(id);
+    if (it != held.end()) return it->second;
+    XMAP_ASSIGN(auto node, repo.entry(base, EntryKind::node, id));
+    XMAP_ASSIGN(auto tomb, repo.entry(base, EntryKind::tombstone, id));
+    Held h{node, tomb};
+    held.emplace(id, h);
+    return h;
+  };
+
+  std::unordered_set<Uuid, UuidHash> inserted, deleted, buried;
+  for (const auto& ins : patch.inserts) inserted.insert(ins.node.id);
+  for (const auto& del : patch.deletes) deleted.insert(del.id);
+  for (const auto& b : patch.tombstones) buried.insert(b.tombstone.id);
+
+  std::vector<StateEdit> edits;
+  edits.reserve(patch.inserts.size() + patch.deletes.size() + patch.tombstones.size());
+  auto batch = repo.begin_write();
+
+  for (const auto& del : patch.deletes) {
+    XMAP_ASSIGN(Held h, lookup(del.id));
+    if (!h.node) {
+      return Error(Code::invalid, "{}no live node {} to delete{}", at(del.line), del.id.to_string(),
+                   h.tomb ? " (it is already deleted)" : "");
+    }
+    XMAP_TRY(account(repo, EntryKind::node, *h.node, -1, summary).with_context(at(del.line)));
+    std::string blob = encode(Tombstone{del.id, std::nullopt});
+    summary.bytes += blob.size();
+    summary.tombstones += 1;
+    edits.push_back({EntryKind::node, del.id, std::nullopt});
+    edits.push_back({EntryKind::tombstone, del.id, batch->add_blob(blob)});
+  }
+
+  // A target is live after the patch when the patch inserts it, or the base holds it live and
+  // the patch does not delete it.
+  auto live_after = [&](const Uuid& id) -> Result<bool> {
+    if (inserted.count(id)) return true;
+    if (deleted.count(id) || buried.count(id)) return false;
+    XMAP_ASSIGN(Held h, lookup(id));
+    return h.node.has_value();
+  };
+
+  for (const auto& b : patch.tombstones) {
+    const Tombstone& t = b.tombstone;
+    XMAP_ASSIGN(Held h, lookup(t.id));
+    if (h.node)
+      return Error(Code::invalid, "{}node {} is live: delete it with {{\"delete\": ...}} instead", at(b.line),
+                   t.id.to_string());
+    if (h.tomb) return Error(Code::invalid, "{}node {} already has a tombstone", at(b.line), t.id.to_string());
+    if (t.superseded) {
+      const Uuid& by = t.superseded->by;
+      XMAP_ASSIGN(bool live, live_after(by));
+      XMAP_ASSIGN(Held hb, lookup(by));
+      if (!live && !buried.count(by) && !hb.tomb)
+        return Error(Code::invalid, "{}node {} is superseded by {}, which this state does not know",
+                     at(b.line), t.id.to_string(), by.to_string());
+    }
+    std::string blob = encode(t);
+    summary.bytes += blob.size();
+    summary.tombstones += 1;
+    edits.push_back({EntryKind::tombstone, t.id, batch->add_blob(blob)});
+  }
+
+  std::string buffer;
+  for (const auto& ins : patch.inserts) {
+    const Node& n = ins.node;
+    XMAP_ASSIGN(Held h, lookup(n.id));
+    if (h.node) return Error(Code::invalid, "{}node {} already exists", at(ins.line), n.id.to_string());
+    if (h.tomb)
+      return Error(Code::invalid, "{}node {} was deleted and cannot be recorded again", at(ins.line),
+                   n.id.to_string());
+    // An edge may point at a node that is live after the patch, or one with a tombstone, which
+    // the live map resolves (xmap-fsck(1)); never at an id the state does not know.
+    for (const Edge& e : n.edges) {
+      XMAP_ASSIGN(bool live, live_after(e.to));
+      bool known = live || deleted.count(e.to) || buried.count(e.to);
+      if (!known) {
+        XMAP_ASSIGN(Held ht, lookup(e.to));
+        known = ht.tomb.has_value();
+      }
+      if (!known)
+        return Error(Code::invalid, "{}node {}: edge to missing node {}", at(ins.line), n.id.to_string(),
+                     e.to.to_string());
+    }
+    buffer.clear();
+    encode_to(n, buffer);
+    summary.nodes += 1;
+    summary.edges += n.edges.size();
+    summary.bytes += buffer.size();
+    edits.push_back({EntryKind::node, n.id, batch->add_blob(buffer)});
+  }
+
+  XMAP_ASSIGN(Oid tree, batch->edit_state(base, edits, summary));
+  size_t n_ins = patch.inserts.size(), n_del = patch.deletes.size() + patch.tombstones.size();
+  std::string subject = options.subject;
+  if (subject.empty()) subject = fmt::format("record {} inserted, {} deleted", n_ins, n_del);
+  Oid parents[] = {head};
+  XMAP_ASSIGN(CommitInfo commit, commit_and_advance(repo, *batch, tree, parents, options,
+                                                    patch_message(subject, options.agent, n_ins, n_del)));
+  return PatchResult{std::move(commit), n_ins, n_del};
+}
+
+}  // namespace xmap

@@ -1,0 +1,347 @@
+#include "xmap/storage/repository.h"
+
+#include <sys/stat.h>
+
+#include <filesystem>
+
+#include "git.h"
+#include "pack_writer.h"
+#include "tree_writer.h"
+#include "xmap/model/codec.h"
+
+namespace xmap {
+
+struct Repository::Impl {
+  git::RepoPtr repo;
+  Format format;
+  std::string git_dir;
+};
+
+namespace {
+
+std::string format_signature(const Signature& s) {
+  int off = s.offset_minutes;
+  char sign = off < 0 ? '-' : '+';
+  off = std::abs(off);
+  return fmt::format("{} <{}> {} {}{:02}{:02}", s.name, s.email, s.time, sign, off / 60, off % 60);
+}
+
+std::string commit_object(const Oid& tree, std::span<const Oid> parents, const Signature& author,
+                          const Signature& committer, std::string_view message) {
+  std::string out = fmt::format("tree {}\n", tree.hex());
+  for (const Oid& p : parents) out += fmt::format("parent {}\n", p.hex());
+  out += fmt::format("author {}\ncommitter {}\n\n", format_signature(author), format_signature(committer));
+  out += message;
+  return out;
+}
+
+class PackBatch final : public WriteBatch {
+ public:
+  PackBatch(git_repository* repo, const Format& format, std::string pack_dir)
+      : repo_(repo), format_(format), pack_(std::move(pack_dir), [this](const Oid& id) {
+          git_oid g = git::to_git(id);
+          return odb_ && git_odb_exists(odb_.get(), &g) == 1;
+        }) {
+    git_odb* odb = nullptr;
+    if (git_repository_odb(&odb, repo_) == 0) odb_.reset(odb);
+  }
+
+  Oid add_blob(std::string_view data) override { return pack_.add(ObjectType::blob, data); }
+
+  Result<Oid> edit_state(const Oid& base, std::span<const StateEdit> edits,
+                         const Summary& summary) override {
+    return edit_state_tree(repo_, pack_, format_, base, edits, summary);
+  }
+
+  Oid add_commit(const Oid& tree, std::span<const Oid> parents, const Signature& author,
+                 const Signature& committer, std::string_view message) override {
+    return pack_.add(ObjectType::commit, commit_object(tree, parents, author, committer, message));
+  }
+
+  Status flush() override {
+    XMAP_TRY(pack_.finish());
+    if (odb_) XMAP_GIT(git_odb_refresh(odb_.get()), "unable to refresh the object database");
+    return Status::Ok();
+  }
+
+  // Objects added but not yet flushed are readable by nobody; edit_state reads only trees
+  // that are already in the repository or were written by earlier flushes.
+ private:
+  git_repository* repo_;
+  Format format_;
+  git::OdbPtr odb_;
+  PackWriter pack_;
+};
+
+const Signature kRootSignature{"xmap", "xmap@invalid", 0, 0};
+
+Result<Format> read_format(git_repository* repo, const Oid& tree) {
+  XMAP_ASSIGN(auto entries, read_tree(repo, tree));
+  for (const auto& e : entries) {
+    if (e.name != "format" || e.is_tree()) continue;
+    git_blob* raw = nullptr;
+    git_oid g = git::to_git(e.id);
+    XMAP_GIT(git_blob_lookup(&raw, repo, &g), "unable to read the format file");
+    git::BlobPtr blob(raw);
+    return Format::parse(std::string_view(static_cast<const char*>(git_blob_rawcontent(raw)),
+                                          size_t(git_blob_rawsize(raw))));
+  }
+  return Error(Code::corruption, "state {} has no format file", tree.hex());
+}
+
+}  // namespace
+
+Repository::Repository(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Repository::Repository(Repository&&) noexcept = default;
+Repository& Repository::operator=(Repository&&) noexcept = default;
+Repository::~Repository() = default;
+
+const Format& Repository::format() const { return impl_->format; }
+std::string Repository::git_dir() const { return impl_->git_dir; }
+
+Result<Repository> Repository::init(const std::string& path, const InitOptions& options) {
+  git::ensure_init();
+  if (options.format.fanout < 0 || options.format.fanout > 3)
+    return Error(Code::invalid, "fan-out {} out of range 0..3", options.format.fanout);
+  if (!options.agent.empty() && !valid_agent_name(options.agent))
+    return Error(Code::invalid, "bad agent name '{}'", options.agent);
+  git_repository* probe = nullptr;
+  if (git_repository_open_ext(&probe, path.c_str(), GIT_REPOSITORY_OPEN_NO_SEARCH, nullptr) == 0) {
+    git_repository_free(probe);
+    return Error(Code::conflict, "'{}' is already a git repository", path);
+  }
+  git_repository_init_options opts = GIT_REPOSITORY_INIT_OPTIONS_INIT;
+  opts.flags = GIT_REPOSITORY_INIT_BARE | GIT_REPOSITORY_INIT_MKPATH;
+  opts.initial_head = "main";
+  git_repository* raw = nullptr;
+  XMAP_GIT(git_repository_init_ext(&raw, path.c_str(), &opts), fmt::format("unable to create '{}'", path));
+  auto impl = std::make_unique<Impl>();
+  impl->repo.reset(raw);
+  impl->format = options.format;
+  impl->git_dir = git_repository_path(raw);
+  Repository repo(std::move(impl));
+
+  if (!options.agent.empty()) {
+    git_config* cfg = nullptr;
+    XMAP_GIT(git_repository_config(&cfg, raw), "unable to open the repository config");
+    git::ConfigPtr config(cfg);
+    XMAP_GIT(git_config_set_string(cfg, "xmap.agent", options.agent.c_str()), "unable to set xmap.agent");
+  }
+
+  // The canonical root: the same bytes, so the same commit id, on every robot.
+  PackWriter pack(repo.git_dir() + "objects/pack", [](const Oid&) { return false; });
+  std::vector<TreeEntry> root{
+      {"format", 0100644, pack.add(ObjectType::blob, options.format.serialize())},
+      {"summary", 0100644, pack.add(ObjectType::blob, Summary{}.serialize())}};
+  Oid tree = pack.add(ObjectType::tree, serialize_tree(root));
+  Oid commit = pack.add(ObjectType::commit, commit_object(tree, {}, kRootSignature, kRootSignature, "init\n"));
+  XMAP_TRY(pack.finish());
+  git_reference* ref = nullptr;
+  git_oid g = git::to_git(commit);
+  XMAP_GIT(git_reference_create(&ref, raw, "refs/heads/main", &g, 0, "xmap init"), "unable to create refs/heads/main");
+  git_reference_free(ref);
+  return repo;
+}
+
+Result<Repository> Repository::open(const std::string& path) {
+  git::ensure_init();
+  git_repository* raw = nullptr;
+  int rc = git_repository_open_ext(&raw, path.c_str(), 0, nullptr);
+  if (rc < 0) return Error(Code::not_repository, "not an xmap repository: '{}'", path);
+  auto impl = std::make_unique<Impl>();
+  impl->repo.reset(raw);
+  impl->git_dir = git_repository_path(raw);
+  Repository repo(std::move(impl));
+  auto head = repo.head();
+  if (!head.ok()) return Error(Code::not_repository, "not an xmap repository: '{}' (no commits)", path);
+  auto info = repo.read_commit(*head);
+  if (!info.ok()) return info.status();
+  auto format = read_format(raw, info->tree);
+  if (!format.ok())
+    return Error(Code::not_repository, "not an xmap repository: '{}' ({})", path, format.status().message());
+  repo.impl_->format = *format;
+  return repo;
+}
+
+Result<Oid> Repository::resolve(std::string_view rev) const {
+  git_object* obj = nullptr;
+  std::string spec(rev);
+  if (git_revparse_single(&obj, impl_->repo.get(), spec.c_str()) < 0)
+    return Error(Code::not_found, "unknown revision '{}'", rev);
+  git::ObjectPtr o(obj);
+  git_object* peeled = nullptr;
+  if (git_object_peel(&peeled, obj, GIT_OBJECT_COMMIT) < 0)
+    return Error(Code::not_found, "revision '{}' is not a commit", rev);
+  git::ObjectPtr p(peeled);
+  return git::from_git(*git_object_id(peeled));
+}
+
+Result<Oid> Repository::head() const {
+  git_oid g;
+  int rc = git_reference_name_to_id(&g, impl_->repo.get(), "HEAD");
+  if (rc < 0) return git::error(rc, "unable to resolve HEAD");
+  return git::from_git(g);
+}
+
+Result<CommitInfo> Repository::read_commit(const Oid& id) const {
+  git_commit* raw = nullptr;
+  git_oid g = git::to_git(id);
+  XMAP_GIT(git_commit_lookup(&raw, impl_->repo.get(), &g), fmt::format("unable to read commit {}", id.hex()));
+  git::CommitPtr c(raw);
+  CommitInfo info;
+  info.id = id;
+  info.tree = git::from_git(*git_commit_tree_id(raw));
+  for (unsigned i = 0; i < git_commit_parentcount(raw); ++i)
+    info.parents.push_back(git::from_git(*git_commit_parent_id(raw, i)));
+  auto sig = [](const git_signature* s) {
+    return Signature{s->name, s->email, s->when.time, s->when.offset};
+  };
+  info.author = sig(git_commit_author(raw));
+  info.committer = sig(git_commit_committer(raw));
+  info.message = git_commit_message_raw(raw);
+  return info;
+}
+
+Result<std::vector<Oid>> Repository::history(const Oid& from, size_t limit) const {
+  git_revwalk* raw = nullptr;
+  XMAP_GIT(git_revwalk_new(&raw, impl_->repo.get()), "unable to walk history");
+  git::RevwalkPtr walk(raw);
+  git_revwalk_sorting(raw, GIT_SORT_TIME);
+  git_oid g = git::to_git(from);
+  XMAP_GIT(git_revwalk_push(raw, &g), "unable to walk history");
+  std::vector<Oid> out;
+  while (out.size() < limit && git_revwalk_next(&g, raw) == 0) out.push_back(git::from_git(g));
+  return out;
+}
+
+Result<std::optional<Oid>> Repository::entry(const Oid& state, EntryKind kind, const Uuid& id) const {
+  git_tree* raw = nullptr;
+  git_oid g = git::to_git(state);
+  XMAP_GIT(git_tree_lookup(&raw, impl_->repo.get(), &g), fmt::format("unable to read state {}", state.hex()));
+  git::TreePtr tree(raw);
+  git_tree_entry* e = nullptr;
+  std::string path = entry_path(impl_->format, kind, id);
+  int rc = git_tree_entry_bypath(&e, raw, path.c_str());
+  if (rc == GIT_ENOTFOUND) return std::optional<Oid>();
+  if (rc < 0) return git::error(rc, fmt::format("unable to read '{}'", path));
+  std::optional<Oid> out = git::from_git(*git_tree_entry_id(e));
+  bool blob = git_tree_entry_filemode_raw(e) == 0100644;
+  git_tree_entry_free(e);
+  if (!blob) return Error(Code::corruption, "'{}' in state {} is not a blob", path, state.hex());
+  return out;
+}
+
+Result<std::string> Repository::read_blob(const Oid& id) const {
+  git_blob* raw = nullptr;
+  git_oid g = git::to_git(id);
+  XMAP_GIT(git_blob_lookup(&raw, impl_->repo.get(), &g), fmt::format("unable to read blob {}", id.hex()));
+  git::BlobPtr blob(raw);
+  return std::string(static_cast<const char*>(git_blob_rawcontent(raw)), size_t(git_blob_rawsize(raw)));
+}
+
+Result<Node> Repository::read_node(const Oid& id) const {
+  XMAP_ASSIGN(std::string data, read_blob(id));
+  auto n = decode_node(std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size()));
+  if (!n.ok()) return n.status().with_context(fmt::format("node blob {}: ", id.hex()));
+  return n;
+}
+
+Result<Tombstone> Repository::read_tombstone(const Oid& id) const {
+  XMAP_ASSIGN(std::string data, read_blob(id));
+  auto t = decode_tombstone(std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size()));
+  if (!t.ok()) return t.status().with_context(fmt::format("tombstone blob {}: ", id.hex()));
+  return t;
+}
+
+Result<Summary> Repository::summary(const Oid& state) const {
+  XMAP_ASSIGN(auto entries, read_tree(impl_->repo.get(), state));
+  for (const auto& e : entries)
+    if (e.name == "summary" && !e.is_tree()) {
+      XMAP_ASSIGN(std::string text, read_blob(e.id));
+      return Summary::parse(text);
+    }
+  return Error(Code::corruption, "state {} has no summary", state.hex());
+}
+
+Status Repository::for_each(const Oid& state, EntryKind kind,
+                            const std::function<Status(const Uuid&, const Oid&)>& visit) const {
+  git_repository* repo = impl_->repo.get();
+  XMAP_ASSIGN(auto root, read_tree(repo, state));
+  const char* dir = kind == EntryKind::node ? "nodes" : "tombstones";
+  std::optional<Oid> top;
+  for (const auto& e : root)
+    if (e.name == dir && e.is_tree()) top = e.id;
+  if (!top) return Status::Ok();
+  std::function<Status(const Oid&, int, const std::string&)> walk =
+      [&](const Oid& tree, int depth, const std::string& where) -> Status {
+    XMAP_ASSIGN(auto entries, read_tree(repo, tree));
+    for (const auto& e : entries) {
+      if (depth > 0) {
+        if (!e.is_tree() || !is_fanout_name(e.name))
+          return Error(Code::corruption, "unexpected entry '{}{}'", where, e.name);
+        XMAP_TRY(walk(e.id, depth - 1, where + e.name + "/"));
+        continue;
+      }
+      auto id = Uuid::parse(e.name);
+      if (!id || e.is_tree() || id->to_string() != e.name)
+        return Error(Code::corruption, "unexpected entry '{}{}'", where, e.name);
+      XMAP_TRY(visit(*id, e.id));
+    }
+    return Status::Ok();
+  };
+  return walk(*top, impl_->format.fanout, std::string(dir) + "/");
+}
+
+Status Repository::diff_states(const Oid& a, const Oid& b, std::vector<RawChange>& out) const {
+  return diff_state_trees(impl_->repo.get(), impl_->format, a, b, out);
+}
+
+Result<std::vector<Repository::TreeItem>> Repository::list_tree(const Oid& tree) const {
+  git_tree* raw = nullptr;
+  git_oid g = git::to_git(tree);
+  XMAP_GIT(git_tree_lookup(&raw, impl_->repo.get(), &g), fmt::format("unable to read tree {}", tree.hex()));
+  git::TreePtr t(raw);
+  std::vector<TreeItem> out;
+  for (size_t i = 0, n = git_tree_entrycount(raw); i < n; ++i) {
+    const git_tree_entry* e = git_tree_entry_byindex(raw, i);
+    out.push_back({git_tree_entry_name(e), static_cast<uint32_t>(git_tree_entry_filemode_raw(e)),
+                   git::from_git(*git_tree_entry_id(e))});
+  }
+  return out;
+}
+
+std::unique_ptr<WriteBatch> Repository::begin_write() {
+  return std::make_unique<PackBatch>(impl_->repo.get(), impl_->format, impl_->git_dir + "objects/pack");
+}
+
+Status Repository::update_head(const Oid& expected, const Oid& target, std::string_view reflog_message) {
+  git_repository* repo = impl_->repo.get();
+  git_reference* head = nullptr;
+  XMAP_GIT(git_reference_lookup(&head, repo, "HEAD"), "unable to read HEAD");
+  git::RefPtr h(head);
+  std::string branch = git_reference_type(head) == GIT_REFERENCE_SYMBOLIC
+                           ? git_reference_symbolic_target(head)
+                           : "HEAD";
+  git_oid want = git::to_git(target), old = git::to_git(expected);
+  git_reference* out = nullptr;
+  std::string msg(reflog_message);
+  int rc = git_reference_create_matching(&out, repo, branch.c_str(), &want, 1, &old, msg.c_str());
+  if (rc == GIT_EMODIFIED)
+    return Error(Code::not_fast_forward, "'{}' moved while this command ran; nothing was changed", branch);
+  if (rc == GIT_ELOCKED)
+    return Error(Code::locked, "'{}' is locked by another process; nothing was changed", branch);
+  XMAP_GIT(rc, fmt::format("unable to update '{}'", branch));
+  git_reference_free(out);
+  return Status::Ok();
+}
+
+std::string Repository::config_string(const std::string& key) const {
+  git_config* cfg = nullptr;
+  if (git_repository_config_snapshot(&cfg, impl_->repo.get()) < 0) return {};
+  git::ConfigPtr config(cfg);
+  const char* v = nullptr;
+  if (git_config_get_string(&v, cfg, key.c_str()) < 0 || !v) return {};
+  return v;
+}
+
+}  // namespace xmap

@@ -1,0 +1,1 @@
+# Benchmark programs: built with the tests, run by hand (figures in README.md).

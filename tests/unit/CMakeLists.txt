@@ -1,0 +1,4 @@
+add_executable(xmap_unit_tests
+  codec_test.cpp)
+target_link_libraries(xmap_unit_tests PRIVATE xmap GTest::gtest_main xmap_warnings)
+gtest_discover_tests(xmap_unit_tests)
