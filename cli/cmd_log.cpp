@@ -75,7 +75,9 @@ void setup_log(CLI::App& app, Context& ctx) {
   auto a = std::make_shared<LogArgs>();
   CLI::App* cmd = app.add_subcommand("log", "Show the history of patches");
   cmd->add_option("REV", a->rev, "Where to start (default HEAD)");
-  cmd->add_option("-n,--max-count", a->limit, "Show at most N patches");
+  cmd->add_option("-n,--max-count", a->limit, "Show at most N patches")
+      ->check(CLI::Validator([](std::string& v) { return v.rfind('-', 0) == 0 ? "N must not be negative" : ""; },
+                             "N", "non-negative"));
   cmd->add_flag("--oneline", a->oneline, "One line per patch");
   cmd->add_flag("--json", a->json, "Print a JSON array");
   cmd->callback([a, &ctx] { ctx.exit_code = run_log(ctx, *a); });

@@ -63,7 +63,8 @@ int show_node(Context& ctx, const Repository& repo, const Uuid& id, bool json) {
   if (t.superseded) {
     *ctx.out << "superseded-by " << t.superseded->by.to_string() << " " << pose_text(t.superseded->pose) << "\n";
     for (const Edge& e : t.superseded->edges)
-      *ctx.out << "edge " << edge_kind_name(e.kind) << " " << e.to.to_string() << " " << pose_text(e.pose) << "\n";
+      *ctx.out << "edge " << edge_kind_name(e.kind) << " " << e.to.to_string() << " " << pose_text(e.pose)
+               << (e.covariance ? " covariance" : "") << "\n";
   }
   return kExitOk;
 }

@@ -53,7 +53,7 @@ Result<std::pair<int64_t, int>> commit_time(Context& ctx) {
       int hhmm = 0;
       if (ok) {
         auto [p, ec] = std::from_chars(z.data() + 1, z.data() + 5, hhmm);
-        ok = ec == std::errc() && p == z.data() + 5;
+        ok = ec == std::errc() && p == z.data() + 5 && hhmm % 100 < 60;
       }
       off = (hhmm / 100 * 60 + hhmm % 100) * (z[0] == '-' ? -1 : 1);
     }

@@ -1,1 +1,20 @@
-# Benchmark programs: built with the tests, run by hand (figures in README.md).
+# Benchmark programs: built with the tests, run by hand (figures in README.md). Each times both
+# sides of a comparison in one run and prints `ratio:` lines and a PASS/FAIL line; ctest only
+# runs them at tiny sizes (bench-smoke) so that they keep building and running.
+add_library(xmap_bench_util STATIC bench_util.cpp)
+target_link_libraries(xmap_bench_util PUBLIC xmap PRIVATE xmap_warnings)
+# The xmap binary the benchmarks run unless --xmap or $XMAP says otherwise.
+target_compile_definitions(xmap_bench_util PRIVATE XMAP_BENCH_DEFAULT_XMAP="$<TARGET_FILE:xmap_exe>")
+
+set(XMAP_BENCHMARKS bench_record bench_diff bench_state)
+foreach(b ${XMAP_BENCHMARKS})
+  add_executable(${b} ${b}.cpp)
+  target_link_libraries(${b} PRIVATE xmap_bench_util xmap xmap_warnings)
+  add_dependencies(${b} xmap_exe)
+endforeach()
+target_link_libraries(bench_record PRIVATE ZLIB::ZLIB)
+
+add_test(NAME bench-smoke
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/smoke.sh
+    $<TARGET_FILE:bench_record> $<TARGET_FILE:bench_diff> $<TARGET_FILE:bench_state>)
+set_tests_properties(bench-smoke PROPERTIES TIMEOUT 60 ENVIRONMENT "XMAP=$<TARGET_FILE:xmap_exe>")

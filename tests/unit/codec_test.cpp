@@ -1,2 +1,167 @@
+#include "xmap/model/codec.h"
+
 #include <gtest/gtest.h>
-TEST(Placeholder, Builds) { SUCCEED(); }
+
+#include <cmath>
+#include <limits>
+
+#include "test_util.h"
+#include "xmap/model/base64.h"
+
+namespace xmap {
+namespace {
+
+std::span<const uint8_t> bytes_of(const std::string& s) {
+  return {reinterpret_cast<const uint8_t*>(s.data()), s.size()};
+}
+
+TEST(Uuid, ParsesAndPrintsCanonically) {
+  auto u = Uuid::parse("0123ABCD-4567-89ab-cdef-0123456789AB");
+  ASSERT_TRUE(u);
+  EXPECT_EQ(u->to_string(), "0123abcd-4567-89ab-cdef-0123456789ab");
+  EXPECT_FALSE(Uuid::parse("0123abcd-4567-89ab-cdef-0123456789a"));
+  EXPECT_FALSE(Uuid::parse("0123abcd+4567-89ab-cdef-0123456789ab"));
+  EXPECT_FALSE(Uuid::parse("0123abcg-4567-89ab-cdef-0123456789ab"));
+  EXPECT_FALSE(Uuid::parse("{0123abcd-4567-89ab-cdef-0123456789a}"));
+}
+
+TEST(Uuid, RandomIsVersion4) {
+  std::mt19937_64 rng(1);
+  Uuid u = Uuid::random(rng);
+  EXPECT_EQ(u.to_string()[14], '4');
+  EXPECT_NE(Uuid::random(rng), u);
+}
+
+TEST(Base64, RoundTripsAndIsStrict) {
+  std::mt19937_64 rng(2);
+  for (size_t n = 0; n < 40; ++n) {
+    std::vector<uint8_t> in(n);
+    for (auto& b : in) b = static_cast<uint8_t>(rng());
+    std::string enc;
+    base64_encode(in, enc);
+    std::vector<uint8_t> out;
+    ASSERT_TRUE(base64_decode(enc, out)) << enc;
+    EXPECT_EQ(out, in);
+  }
+  std::vector<uint8_t> out;
+  EXPECT_FALSE(base64_decode("AAE", out));      // length
+  EXPECT_FALSE(base64_decode("AA=A", out));     // misplaced padding
+  EXPECT_FALSE(base64_decode("AB==", out));     // non-zero unused bits
+  EXPECT_FALSE(base64_decode("A*AA", out));     // alphabet
+  EXPECT_TRUE(base64_decode("AA==", out));
+}
+
+TEST(Codec, RoundTripsANode) {
+  std::mt19937_64 rng(3);
+  Node n = testing::make_node(rng, 16, 3);
+  ASSERT_TRUE(canonicalize(n).ok());
+  std::string blob = encode(n);
+  auto back = decode_node(bytes_of(blob));
+  ASSERT_TRUE(back.ok()) << back.status().message();
+  EXPECT_EQ(*back, n);
+  EXPECT_EQ(encode(*back), blob);
+}
+
+TEST(Codec, CanonicalFormIsIndependentOfInputOrderAndSign) {
+  std::mt19937_64 rng(4);
+  Node a = testing::make_node(rng, 4, 3);
+  Node b = a;
+  std::reverse(b.edges.begin(), b.edges.end());
+  b.edges[0].pose.rotation.coeffs() = -b.edges[0].pose.rotation.coeffs();  // same rotation
+  b.edges[1].pose.translation.y() = -0.0;
+  ASSERT_TRUE(canonicalize(a).ok());
+  ASSERT_TRUE(canonicalize(b).ok());
+  EXPECT_EQ(encode(a), encode(b));
+}
+
+TEST(Codec, RejectsBadNodes) {
+  std::mt19937_64 rng(5);
+  auto bad = [&](auto mutate, const char* what) {
+    Node n = testing::make_node(rng, 4, 2);
+    mutate(n);
+    Status s = canonicalize(n);
+    EXPECT_EQ(s.code(), Code::invalid) << what;
+    return s.message();
+  };
+  bad([](Node& n) { n.edges[0].pose.translation.x() = std::nan(""); }, "nan");
+  bad([](Node& n) { n.edges[0].pose.rotation = Eigen::Quaterniond(1, 1, 0, 0); }, "non-unit");
+  bad([](Node& n) { n.edges[1] = n.edges[0]; }, "duplicate edge");
+  bad([](Node& n) { n.edges[0].to = n.id; }, "self edge");
+  bad([](Node& n) { n.agent = "robot one"; }, "agent");
+  bad([](Node& n) { n.descriptors.data.pop_back(); }, "descriptor size");
+  bad([](Node& n) { n.keypoints.pop_back(); }, "keypoints");
+  bad([](Node& n) { n.landmarks.push_back({0, {1, 1, 1}}); }, "landmark order");
+  bad([](Node& n) { n.product = std::string("a\nb"); }, "product");
+  bad([](Node& n) { n.product = std::string("\xc3\x28"); }, "utf-8");
+  bad([](Node& n) { n.quality["Bad Key"] = 1; }, "quality key");
+  bad([](Node& n) {
+    Eigen::Matrix<double, 6, 6> c = Eigen::Matrix<double, 6, 6>::Identity();
+    c(0, 1) = 0.5;
+    n.edges[0].covariance = c;
+  }, "asymmetric covariance");
+}
+
+TEST(Codec, DecoderRejectsEveryNonCanonicalByte) {
+  std::mt19937_64 rng(6);
+  Node n = testing::make_node(rng, 2, 2);
+  ASSERT_TRUE(canonicalize(n).ok());
+  std::string blob = encode(n);
+  // Truncation anywhere, and a trailing byte, are refused.
+  for (size_t len = 0; len < blob.size(); ++len)
+    EXPECT_FALSE(decode_node(bytes_of(blob.substr(0, len))).ok()) << len;
+  EXPECT_FALSE(decode_node(bytes_of(blob + '\0')).ok());
+  // Every single-byte change either fails to decode or decodes to something that re-encodes to
+  // exactly the changed bytes (a different but canonical node): the decoder accepts nothing the
+  // encoder would not write.
+  for (size_t i = 0; i < blob.size(); ++i) {
+    std::string m = blob;
+    m[i] = static_cast<char>(m[i] ^ 0x41);
+    auto d = decode_node(bytes_of(m));
+    if (d.ok()) {
+      EXPECT_EQ(encode(*d), m) << "byte " << i;
+    }
+  }
+}
+
+TEST(Codec, RejectsNegativeZeroAndWrongSignOnDecode) {
+  Node n;
+  n.id = *Uuid::parse("11111111-1111-4111-8111-111111111111");
+  n.agent = "a";
+  Edge e;
+  e.to = *Uuid::parse("22222222-2222-4222-8222-222222222222");
+  n.edges.push_back(e);
+  ASSERT_TRUE(canonicalize(n).ok());
+  std::string blob = encode(n);
+  // The identity rotation's qw is the f64 after the edge's target, kind, flag and translation.
+  size_t qw = blob.size() - 4 * 8;
+  std::string neg = blob;
+  double minus_one = -1.0;
+  std::memcpy(neg.data() + qw, &minus_one, 8);
+  EXPECT_FALSE(decode_node(bytes_of(neg)).ok());
+  std::string negzero = blob;
+  double mz = -0.0;
+  std::memcpy(negzero.data() + qw - 8, &mz, 8);  // tz
+  EXPECT_FALSE(decode_node(bytes_of(negzero)).ok());
+}
+
+TEST(Codec, TombstonesRoundTrip) {
+  std::mt19937_64 rng(7);
+  Tombstone plain{Uuid::random(rng), std::nullopt};
+  auto p = decode_tombstone(bytes_of(encode(plain)));
+  ASSERT_TRUE(p.ok());
+  EXPECT_EQ(*p, plain);
+  Tombstone sup{Uuid::random(rng), Tombstone::Supersession{Uuid::random(rng), {}, {}}};
+  sup.superseded->pose.translation = Eigen::Vector3d(0.5, 0, 0);
+  Edge e;
+  e.to = Uuid::random(rng);
+  sup.superseded->edges.push_back(e);
+  ASSERT_TRUE(canonicalize(sup).ok());
+  auto s = decode_tombstone(bytes_of(encode(sup)));
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  EXPECT_EQ(*s, sup);
+  Tombstone self{sup.id, Tombstone::Supersession{sup.id, {}, {}}};
+  EXPECT_FALSE(canonicalize(self).ok());
+}
+
+}  // namespace
+}  // namespace xmap

@@ -177,10 +177,7 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
         check.problem("bad-tombstone", path, fmt::format("superseded by {}, which this state does not hold", at.to_string()));
         break;
       }
-      if (!it->second.superseded) {
-        check.problem("bad-tombstone", path, fmt::format("supersession chain ends at deleted node {}", at.to_string()));
-        break;
-      }
+      if (!it->second.superseded) break;  // the survivor was deleted later: the place is gone
       at = it->second.superseded->by;
       ++steps;
     }

@@ -213,7 +213,10 @@ struct LineResult {
 
 LineResult parse_line(od::document& doc, std::string_view default_agent) {
   od::object o;
-  if (auto e = doc.get_object().get(o)) throw ParseError{fmt::format("a line must be a JSON object ({})", sj(e))};
+  if (auto e = doc.get_object().get(o)) {
+    if (e == simdjson::INCORRECT_TYPE) throw ParseError{"a line must be a JSON object"};
+    throw ParseError{fmt::format("malformed JSON ({})", sj(e))};
+  }
   LineResult r{LineKind::node, {}, {}, {}};
   bool has_id = false, has_delete = false, has_tomb = false, has_other = false;
   std::optional<Uuid> by;

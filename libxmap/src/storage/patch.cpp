@@ -12,6 +12,31 @@ void add_signed(uint64_t& v, int sign, uint64_t amount) {
   v = sign > 0 ? v + amount : v - amount;
 }
 
+// Follows the supersession chain from `start` through the patch's tombstones and the base's,
+// refusing one that comes back to where it started.
+Status check_chain(const Repository& repo, const Oid& base, const PatchInput& patch, const Uuid& start) {
+  std::unordered_map<Uuid, Uuid, UuidHash> in_patch;
+  for (const auto& b : patch.tombstones)
+    if (b.tombstone.superseded) in_patch.emplace(b.tombstone.id, b.tombstone.superseded->by);
+  Uuid at = start;
+  for (size_t steps = 0; steps < 1u << 20; ++steps) {
+    std::optional<Uuid> next;
+    if (auto it = in_patch.find(at); it != in_patch.end()) {
+      next = it->second;
+    } else {
+      XMAP_ASSIGN(auto blob, repo.entry(base, EntryKind::tombstone, at));
+      if (!blob) return Status::Ok();
+      XMAP_ASSIGN(Tombstone t, repo.read_tombstone(*blob));
+      if (!t.superseded) return Status::Ok();
+      next = t.superseded->by;
+    }
+    if (*next == start)
+      return Error(Code::invalid, "the supersession of {} forms a cycle", start.to_string());
+    at = *next;
+  }
+  return Error(Code::invalid, "the supersession chain of {} is too long", start.to_string());
+}
+
 }  // namespace
 
 std::string patch_message(std::string_view subject, std::string_view agent, size_t inserted,
@@ -112,9 +137,10 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
       const Uuid& by = t.superseded->by;
       XMAP_ASSIGN(bool live, live_after(by));
       XMAP_ASSIGN(Held hb, lookup(by));
-      if (!live && !buried.count(by) && !hb.tomb)
+      if (!live && !buried.count(by) && !deleted.count(by) && !hb.tomb)
         return Error(Code::invalid, "{}node {} is superseded by {}, which this state does not know",
                      at(b.line), t.id.to_string(), by.to_string());
+      XMAP_TRY(check_chain(repo, base, patch, t.id).with_context(at(b.line)));
     }
     std::string blob = encode(t);
     summary.bytes += blob.size();
@@ -145,6 +171,9 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
     }
     buffer.clear();
     encode_to(n, buffer);
+    if (buffer.size() > kMaxNodeBlob)
+      return Error(Code::invalid, "{}node {} encodes to {} bytes, over the limit of {}", at(ins.line),
+                   n.id.to_string(), buffer.size(), kMaxNodeBlob);
     summary.nodes += 1;
     summary.edges += n.edges.size();
     summary.bytes += buffer.size();

@@ -206,7 +206,8 @@ Result<std::vector<Oid>> Repository::history(const Oid& from, size_t limit) cons
   git_revwalk* raw = nullptr;
   XMAP_GIT(git_revwalk_new(&raw, impl_->repo.get()), "unable to walk history");
   git::RevwalkPtr walk(raw);
-  git_revwalk_sorting(raw, GIT_SORT_TIME);
+  // Parents before children whatever the clocks said, newest first among unrelated commits.
+  git_revwalk_sorting(raw, GIT_SORT_TOPOLOGICAL | GIT_SORT_TIME);
   git_oid g = git::to_git(from);
   XMAP_GIT(git_revwalk_push(raw, &g), "unable to walk history");
   std::vector<Oid> out;

@@ -1,0 +1,350 @@
+#!/usr/bin/env bash
+test_description='invalid input is refused with exit 1 and one error line naming FILE:LINE,
+and nothing is written; unknown revisions and non-repositories exit 128; usage errors 129'
+. "$(dirname "$0")/test-lib.sh"
+
+U1=$(uuid 1) U2=$(uuid 2) U3=$(uuid 3) U4=$(uuid 4) U5=$(uuid 5) U6=$(uuid 6) U9=$(uuid 99)
+
+# refused LINE PATTERN: recording bad.jsonl exits 1, prints nothing on stdout and exactly one
+# line on stderr, "error: BAD:LINE: ..." matching PATTERN, and changes nothing in repo.
+refused() {
+	repo_snapshot repo "$TRASH/before" &&
+		test_must_fail --code=1 xmap -C repo record --nodes "$TRASH/bad.jsonl" >out 2>err &&
+		test_must_be_empty out &&
+		test_line_count = 1 err &&
+		grep "^error: $TRASH/bad.jsonl:$1: " err &&
+		grep -e "$2" err &&
+		test_repo_unchanged repo "$TRASH/before" &&
+		# the same from stdin names <stdin>
+		test_must_fail --code=1 xmap -C repo record --nodes - <bad.jsonl >out 2>err &&
+		test_line_count = 1 err &&
+		grep "^error: <stdin>:$1: " err &&
+		test_repo_unchanged repo "$TRASH/before"
+}
+
+# A good line, so that every refusal below also shows that a patch is all or nothing.
+good() { # I
+	printf '{"id":"%s","descriptors":{"kind":"orb","bytes":4,"data":"AAECAw=="},"keypoints":[[1,2]]}\n' "$(uuid "$1")"
+}
+
+test_expect_success 'setup: a map with live nodes, edges and a tombstone' '
+	xmap init repo >/dev/null &&
+	make_nodes 3 --edges >base.jsonl &&
+	xmap -C repo record --nodes "$TRASH/base.jsonl" >/dev/null &&
+	printf "{\"id\":\"%s\",\"edges\":[{\"to\":\"%s\"}]}\n" "$U4" "$U3" >four.jsonl &&
+	xmap -C repo record --nodes "$TRASH/four.jsonl" >/dev/null &&
+	xmap -C repo delete "$U4" >/dev/null &&
+	xmap -C repo stats >stats &&
+	grep "^nodes 3$" stats &&
+	grep "^tombstones 1$" stats
+'
+
+test_expect_success 'malformed JSON' '
+	{ good 5 && echo "{\"id\": \"$U6\", "; } >bad.jsonl &&
+	refused 2 "JSON"
+'
+
+test_expect_success 'a line that is not a JSON object' '
+	{ good 5 && echo "[1, 2]"; } >bad.jsonl &&
+	refused 2 "must be a JSON object"
+'
+
+test_expect_success 'trailing content after the object' '
+	{ good 5 && echo "{\"id\": \"$U6\"} {}"; } >bad.jsonl &&
+	refused 2 "trailing content"
+'
+
+test_expect_success 'a line with neither id, delete nor tombstone' '
+	echo "{\"t\": 1}" >bad.jsonl &&
+	refused 1 "needs .id., .delete. or .tombstone."
+'
+
+test_expect_success 'bad UUID in id' '
+	{ good 5 && good 6 && echo "{\"id\": \"xyz\"}"; } >bad.jsonl &&
+	refused 3 "bad uuid .xyz."
+'
+
+test_expect_success 'bad UUIDs of other shapes' '
+	for id in 00000000-0000-4000-8000-00000000000g 000000000000-4000-8000-0000000000001 \
+		00000000-0000-4000-8000-0000000000011 "{$U5}" ""; do
+		echo "{\"id\": \"$id\"}" >bad.jsonl &&
+		refused 1 "bad uuid" || return 1
+	done
+'
+
+test_expect_success 'bad UUID in an edge target' '
+	{ good 5 && echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"nope\"}]}"; } >bad.jsonl &&
+	refused 2 "bad uuid .nope."
+'
+
+test_expect_success 'a uuid that is a number' '
+	echo "{\"id\": 12}" >bad.jsonl &&
+	refused 1 "must be a string"
+'
+
+test_expect_success 'duplicate id in one patch' '
+	{ good 5 && good 6 && good 5; } >bad.jsonl &&
+	refused 3 "duplicate id $U5 (first on line 1)"
+'
+
+test_expect_success 'inserting and deleting one id in one patch is a duplicate' '
+	{ echo "{\"delete\": \"$U1\"}" && good 1; } >bad.jsonl &&
+	refused 2 "duplicate id $U1"
+'
+
+test_expect_success 'duplicate field in one object' '
+	echo "{\"id\": \"$U5\", \"t\": 1, \"t\": 2}" >bad.jsonl &&
+	refused 1 "duplicate field .t."
+'
+
+test_expect_success 'a time that overflows to infinity (1e999)' '
+	{ good 5 && echo "{\"id\": \"$U6\", \"t\": 1e999}"; } >bad.jsonl &&
+	refused 2 "t must be a number"
+'
+
+test_expect_success 'NaN as a string' '
+	echo "{\"id\": \"$U6\", \"t\": \"NaN\"}" >bad.jsonl &&
+	refused 1 "t must be a number" &&
+	echo "{\"id\": \"$U6\", \"quality\": {\"q\": \"NaN\"}}" >bad.jsonl &&
+	refused 1 "quality.q must be a number"
+'
+
+test_expect_success 'an edge translation that overflows to infinity' '
+	echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U1\", \"translation\": [1e999, 0, 0]}]}" >bad.jsonl &&
+	refused 1 "translation must be a number" &&
+	echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U1\", \"translation\": [-1e999, 0, 0]}]}" >bad.jsonl &&
+	refused 1 "translation must be a number"
+'
+
+test_expect_success 'a non-unit rotation' '
+	{ good 5 && echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U1\", \"rotation\": [1, 1, 0, 0]}]}"; } >bad.jsonl &&
+	refused 2 "rotation is not a unit quaternion" &&
+	echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U1\", \"rotation\": [0, 0, 0, 0]}]}" >bad.jsonl &&
+	refused 1 "rotation is not a unit quaternion"
+'
+
+test_expect_success 'a rotation or translation of the wrong length' '
+	echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U1\", \"rotation\": [1, 0, 0]}]}" >bad.jsonl &&
+	refused 1 "rotation must have 4 numbers" &&
+	echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U1\", \"translation\": [1, 0, 0, 0]}]}" >bad.jsonl &&
+	refused 1 "translation must have 3 numbers"
+'
+
+test_expect_success 'an edge to a node that does not exist' '
+	{ good 5 && echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U9\"}]}"; } >bad.jsonl &&
+	refused 2 "edge to missing node $U9"
+'
+
+test_expect_success 'an edge from a node to itself' '
+	echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U6\"}]}" >bad.jsonl &&
+	refused 1 "to itself"
+'
+
+test_expect_success 'an unknown edge kind' '
+	echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U1\", \"kind\": \"teleport\"}]}" >bad.jsonl &&
+	refused 1 "unknown edge kind .teleport."
+'
+
+test_expect_success 'descriptor data whose size does not match bytes' '
+	{ good 5 && echo "{\"id\": \"$U6\", \"descriptors\": {\"kind\": \"orb\", \"bytes\": 3, \"data\": \"AAECAw==\"}}"; } >bad.jsonl &&
+	refused 2 "descriptors.data is 4 bytes, not a multiple of bytes=3"
+'
+
+test_expect_success 'descriptor bytes out of range, and empty data' '
+	echo "{\"id\": \"$U6\", \"descriptors\": {\"bytes\": 0, \"data\": \"AAECAw==\"}}" >bad.jsonl &&
+	refused 1 "descriptors.bytes must be an integer" &&
+	echo "{\"id\": \"$U6\", \"descriptors\": {\"bytes\": 4, \"data\": \"\"}}" >bad.jsonl &&
+	refused 1 "descriptors.data is empty"
+'
+
+test_expect_success 'keypoints that do not match the descriptors' '
+	echo "{\"id\": \"$U6\", \"descriptors\": {\"bytes\": 4, \"data\": \"AAECAw==\"}, \"keypoints\": [[1, 2], [3, 4]]}" >bad.jsonl &&
+	refused 1 "2 keypoints for 1 descriptors"
+'
+
+test_expect_success 'bad base64' '
+	{ good 5 && echo "{\"id\": \"$U6\", \"descriptors\": {\"bytes\": 4, \"data\": \"!!!!\"}}"; } >bad.jsonl &&
+	refused 2 "not valid base64" &&
+	echo "{\"id\": \"$U6\", \"descriptors\": {\"bytes\": 4, \"data\": \"AAECAw=\"}}" >bad.jsonl &&
+	refused 1 "not valid base64"
+'
+
+test_expect_success 'an unknown field' '
+	{ good 5 && echo "{\"id\": \"$U6\", \"colour\": \"red\"}"; } >bad.jsonl &&
+	refused 2 "unknown field .colour." &&
+	echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U1\", \"weight\": 1}]}" >bad.jsonl &&
+	refused 1 "unknown edge field .weight." &&
+	echo "{\"id\": \"$U6\", \"descriptors\": {\"bytes\": 4, \"data\": \"AAECAw==\", \"x\": 1}}" >bad.jsonl &&
+	refused 1 "unknown descriptors field .x."
+'
+
+test_expect_success 'a delete line with other fields' '
+	echo "{\"delete\": \"$U1\", \"t\": 1}" >bad.jsonl &&
+	refused 1 "a delete line has only .delete."
+'
+
+test_expect_success 're-inserting an existing id' '
+	{ good 5 && good 2; } >bad.jsonl &&
+	refused 2 "node $U2 already exists"
+'
+
+test_expect_success 're-inserting a deleted id' '
+	{ good 5 && good 6 && good 4; } >bad.jsonl &&
+	refused 3 "node $U4 was deleted"
+'
+
+test_expect_success 'deleting a node that does not exist' '
+	{ good 5 && echo "{\"delete\": \"$U9\"}"; } >bad.jsonl &&
+	refused 2 "no live node $U9 to delete"
+'
+
+test_expect_success 'deleting a node that is already deleted' '
+	echo "{\"delete\": \"$U4\"}" >bad.jsonl &&
+	refused 1 "no live node $U4 to delete (it is already deleted)"
+'
+
+test_expect_success 'a tombstone line for a live node' '
+	echo "{\"tombstone\": \"$U1\"}" >bad.jsonl &&
+	refused 1 "node $U1 is live"
+'
+
+test_expect_success 'a tombstone line for an id that already has one' '
+	echo "{\"tombstone\": \"$U4\"}" >bad.jsonl &&
+	refused 1 "node $U4 already has a tombstone"
+'
+
+test_expect_success 'a supersession by a node the state does not know' '
+	echo "{\"tombstone\": \"$U6\", \"superseded_by\": \"$U9\"}" >bad.jsonl &&
+	refused 1 "superseded by $U9"
+'
+
+test_expect_success 'the error names the right line after many good ones' '
+	{ for i in $(seq 10 40); do good $i || return 1; done && echo "{\"id\": \"bad\"}"; } >bad.jsonl &&
+	refused 32 "bad uuid .bad."
+'
+
+test_expect_success 'empty input is refused (exit 1), naming the file' '
+	repo_snapshot repo before &&
+	: >empty.jsonl &&
+	test_must_fail --code=1 xmap -C repo record --nodes "$TRASH/empty.jsonl" >out 2>err &&
+	test_must_be_empty out &&
+	test_line_count = 1 err &&
+	grep "^error: $TRASH/empty.jsonl: nothing to record$" err &&
+	printf "\n   \n\t\n" >blank.jsonl &&
+	test_must_fail --code=1 xmap -C repo record --nodes "$TRASH/blank.jsonl" 2>err &&
+	test_line_count = 1 err &&
+	grep "^error: $TRASH/blank.jsonl: nothing to record$" err &&
+	test_must_fail --code=1 xmap -C repo record --nodes - </dev/null 2>err &&
+	test_line_count = 1 err &&
+	grep "^error: <stdin>: nothing to record$" err &&
+	test_repo_unchanged repo before
+'
+
+test_expect_success 'xmap delete refuses bad or missing ids (exit 1) and writes nothing' '
+	repo_snapshot repo before &&
+	for args in "xyz" "$U9" "$U4" "$U1 $U9" "$U1 $U1" "$U1 not-a-uuid"; do
+		test_must_fail --code=1 xmap -C repo delete $args >out 2>err &&
+		test_must_be_empty out &&
+		test_line_count = 1 err &&
+		grep "^error: " err &&
+		test_repo_unchanged repo before || return 1
+	done
+'
+
+test_expect_success 'unknown revisions exit 128 with one fatal line' '
+	repo_snapshot repo before &&
+	for rev in no-such-rev HEAD~99 0000000000000000000000000000000000000000 refs/heads/nope; do
+		for cmd in "state $rev" "stats $rev" "log $rev" "show $rev" "diff $rev HEAD" \
+			"diff HEAD $rev" "export $rev" "fsck $rev" "revert $rev"; do
+			test_must_fail --code=128 xmap -C repo $cmd >out 2>err &&
+			test_must_be_empty out &&
+			test_line_count = 1 err &&
+			grep "^fatal: " err || { echo "failed: $cmd"; return 1; }
+		done
+	done &&
+	test_must_fail xmap -C repo state no-such-rev 2>err &&
+	echo "fatal: unknown revision '"'"'no-such-rev'"'"'" >expect &&
+	test_cmp expect err &&
+	test_repo_unchanged repo before
+'
+
+test_expect_success 'a revision that is not a commit exits 128' '
+	for cmd in "state HEAD:format" "log HEAD^{tree}" "diff HEAD:summary HEAD"; do
+		test_must_fail --code=128 xmap -C repo $cmd 2>err &&
+		grep "^fatal: " err || return 1
+	done
+'
+
+test_expect_success 'show of an unknown node UUID exits 128' '
+	test_must_fail --code=128 xmap -C repo show "$U9" >out 2>err &&
+	test_must_be_empty out &&
+	test_line_count = 1 err &&
+	grep "^fatal: .*$U9" err
+'
+
+test_expect_success 'a directory that is not an xmap repository exits 128' '
+	mkdir not-a-repo &&
+	test_must_fail --code=128 xmap -C not-a-repo state 2>err &&
+	test_line_count = 1 err &&
+	grep "^fatal: not an xmap repository: " err &&
+	git init -q --bare git-only.git &&
+	tree=$(git -C git-only.git mktree </dev/null) &&
+	commit=$(git_commit_tree git-only.git -m plain $tree) &&
+	git -C git-only.git update-ref HEAD $commit &&
+	test_must_fail --code=128 xmap -C git-only.git record --nodes "$TRASH/base.jsonl" 2>err &&
+	test_line_count = 1 err &&
+	grep "^fatal: not an xmap repository: " err &&
+	test "$(git -C git-only.git rev-parse HEAD)" = $commit
+'
+
+test_expect_success 'a repository whose format file is garbage is not an xmap repository' '
+	git init -q --bare odd.git &&
+	blob=$(echo "xmap-format 9" | git -C odd.git hash-object -w --stdin) &&
+	tree=$(printf "100644 blob %s\tformat\n" $blob | git -C odd.git mktree) &&
+	commit=$(git_commit_tree odd.git -m odd $tree) &&
+	git -C odd.git update-ref HEAD $commit &&
+	test_must_fail --code=128 xmap -C odd.git stats 2>err &&
+	grep "^fatal: not an xmap repository: " err
+'
+
+test_expect_success 'usage errors exit 129 and write nothing' '
+	repo_snapshot repo before &&
+	while read -r cmd; do
+		test_must_fail --code=129 xmap -C repo $cmd >out 2>err &&
+		test_must_be_empty out &&
+		test -s err || { echo "failed: $cmd"; return 1; }
+	done <<-EOF &&
+	record
+	record --nodes
+	record --nodes $TRASH/base.jsonl --bogus
+	record --no-such-option
+	delete
+	delete --bogus $U1
+	revert
+	revert HEAD --bogus
+	log --bogus
+	log -n abc
+	log -n
+	show
+	show HEAD --bogus
+	state --bogus
+	state HEAD HEAD
+	stats --bogus
+	diff
+	diff HEAD
+	diff HEAD HEAD --bogus
+	export --format svg
+	export --bogus
+	fsck --bogus
+	init --bogus
+	--bogus state
+	EOF
+	test_repo_unchanged repo before
+'
+
+test_expect_success 'a missing --nodes names the option' '
+	test_must_fail --code=129 xmap -C repo record 2>err &&
+	grep -e "--nodes" err
+'
+
+test_done

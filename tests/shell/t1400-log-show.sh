@@ -1,0 +1,338 @@
+#!/usr/bin/env bash
+test_description='xmap log (default, --oneline, -n, --json), xmap show of a commit and of a
+node (live, deleted, superseded, --json), xmap state and xmap stats'
+. "$(dirname "$0")/test-lib.sh"
+
+U1=$(uuid 1) U2=$(uuid 2) U3=$(uuid 3) U7=$(uuid 7)
+
+# The Date: line as git prints it for REV, to check xmap against git.
+git_date() { # REPO REV
+	git -C "$1" log -1 --format=%cd --date=default "$2"
+}
+
+test_expect_success 'setup: a record, a delete and a revert with pinned dates' '
+	xmap init --agent robot-1 repo >/dev/null &&
+	make_nodes 2 --edges >two.jsonl &&
+	xmap -C repo record -m "first survey" --nodes "$TRASH/two.jsonl" >/dev/null &&
+	GIT_COMMITTER_DATE="@1700086400 +0200" xmap -C repo delete "$U1" >/dev/null &&
+	GIT_COMMITTER_DATE="@1700172800 -0530" xmap -C repo revert --agent robot-2 HEAD >/dev/null &&
+	C0=$(git -C repo rev-parse HEAD~3) &&
+	C1=$(git -C repo rev-parse HEAD~2) &&
+	C2=$(git -C repo rev-parse HEAD~1) &&
+	C3=$(git -C repo rev-parse HEAD) &&
+	S1=$(git -C repo rev-parse HEAD~2^{tree}) &&
+	S2=$(git -C repo rev-parse HEAD~1^{tree})
+'
+
+test_expect_success 'log prints every patch, newest first, in the default format' '
+	xmap -C repo log >actual &&
+	cat >expect <<-EOF &&
+	commit $C3
+	Agent:  robot-2
+	Date:   $(git_date repo $C3)
+
+	    Revert "delete 1 node"
+
+	    This reverts commit $C2.
+
+	    1 inserted, 0 deleted
+
+	commit $C2
+	Agent:  robot-1
+	Date:   $(git_date repo $C2)
+
+	    delete 1 node
+
+	    0 inserted, 1 deleted
+
+	commit $C1
+	Agent:  robot-1
+	Date:   $(git_date repo $C1)
+
+	    first survey
+
+	    2 inserted, 0 deleted
+
+	commit $C0
+	Agent:  xmap
+	Date:   Thu Jan 1 00:00:00 1970 +0000
+
+	    init
+	EOF
+	test_cmp expect actual
+'
+
+test_expect_success 'log dates are what the environment pinned, with their offsets' '
+	xmap -C repo log >log &&
+	grep "^Date:   Tue Nov 14 22:13:20 2023 +0000$" log &&
+	grep "^Date:   Thu Nov 16 00:13:20 2023 +0200$" log &&
+	grep "^Date:   Thu Nov 16 16:43:20 2023 -0530$" log
+'
+
+test_expect_success 'log --oneline' '
+	xmap -C repo log --oneline >actual &&
+	cat >expect <<-EOF &&
+	$(git -C repo rev-parse --short=12 $C3) Revert "delete 1 node"
+	$(git -C repo rev-parse --short=12 $C2) delete 1 node
+	$(git -C repo rev-parse --short=12 $C1) first survey
+	$(git -C repo rev-parse --short=12 $C0) init
+	EOF
+	test_cmp expect actual &&
+	git -C repo log --format="%h %s" --abbrev=12 >git-oneline &&
+	test_cmp git-oneline actual
+'
+
+test_expect_success 'log -n N and --max-count N limit the output' '
+	xmap -C repo log --oneline -n 2 >actual &&
+	xmap -C repo log --oneline >all &&
+	head -n 2 all >expect &&
+	test_cmp expect actual &&
+	xmap -C repo log --oneline --max-count 1 >actual &&
+	head -n 1 all >expect &&
+	test_cmp expect actual &&
+	xmap -C repo log -n 1 >actual &&
+	xmap -C repo log >full &&
+	head -n 9 full >expect &&
+	test_cmp expect actual &&
+	xmap -C repo log -n 0 >actual &&
+	test_must_be_empty actual
+'
+
+test_expect_success 'log REV starts at REV' '
+	xmap -C repo log --oneline HEAD~2 >actual &&
+	xmap -C repo log --oneline >all &&
+	tail -n 2 all >expect &&
+	test_cmp expect actual &&
+	xmap -C repo log --oneline $C1 >actual &&
+	test_cmp expect actual &&
+	xmap -C repo log --oneline main >actual &&
+	test_cmp all actual
+'
+
+test_expect_success 'log --json is one array of the documented objects' '
+	xmap -C repo log --json >out &&
+	test_json_valid out &&
+	test_line_count = 1 out &&
+	python3 - out "$C0" "$C1" "$C2" "$C3" <<-\EOF
+	import json, subprocess, sys
+	log = json.load(open(sys.argv[1]))
+	c0, c1, c2, c3 = sys.argv[2:]
+	assert [e["commit"] for e in log] == [c3, c2, c1, c0], log
+	for e in log:
+	    assert sorted(e) == ["agent", "commit", "deleted", "inserted", "message", "parents",
+	                         "state", "time"], e
+	    git = lambda f: subprocess.check_output(
+	        ["git", "-C", "repo", "log", "-1", "--format=" + f, e["commit"]], text=True)
+	    assert e["state"] == git("%T").strip()
+	    assert e["parents"] == git("%P").split()
+	    assert e["time"] == int(git("%ct"))
+	    assert e["message"] == git("%B")[:-1], (e["message"], git("%B"))
+	assert [e["agent"] for e in log] == ["robot-2", "robot-1", "robot-1", "xmap"]
+	assert [e["inserted"] for e in log] == [1, 0, 2, 0]
+	assert [e["deleted"] for e in log] == [0, 1, 0, 0]
+	assert log[3]["parents"] == [] and log[3]["time"] == 0 and log[3]["message"] == "init\n"
+	assert log[2]["message"] == "first survey\n\nXmap-Agent: robot-1\nXmap-Inserted: 2\nXmap-Deleted: 0\n"
+	EOF
+'
+
+test_expect_success 'log --json -n 1' '
+	xmap -C repo log --json -n 1 >out &&
+	test "$(json_get out "len(j)")" = 1 &&
+	test "$(json_get out "j[0][\"commit\"]")" = $C3
+'
+
+test_expect_success 'show REV prints the log entry then the node diff' '
+	xmap -C repo show HEAD~2 >actual &&
+	cat >expect <<-EOF &&
+	commit $C1
+	Agent:  robot-1
+	Date:   Tue Nov 14 22:13:20 2023 +0000
+
+	    first survey
+
+	    2 inserted, 0 deleted
+
+	+ $U1
+	+ $U2
+	EOF
+	test_cmp expect actual &&
+	xmap -C repo show $C2 >actual &&
+	cat >expect <<-EOF &&
+	commit $C2
+	Agent:  robot-1
+	Date:   Thu Nov 16 00:13:20 2023 +0200
+
+	    delete 1 node
+
+	    0 inserted, 1 deleted
+
+	- $U1
+	EOF
+	test_cmp expect actual
+'
+
+test_expect_success 'show of the root commit has an empty diff' '
+	xmap -C repo show $C0 >actual &&
+	cat >expect <<-EOF &&
+	commit $C0
+	Agent:  xmap
+	Date:   Thu Jan 1 00:00:00 1970 +0000
+
+	    init
+
+	EOF
+	test_cmp expect actual
+'
+
+test_expect_success 'show --json of a commit is its log object plus the diff' '
+	xmap -C repo show --json $C2 >out &&
+	test_json_valid out &&
+	xmap -C repo log --json -n 1 $C2 >log &&
+	python3 - out log "$U1" <<-\EOF
+	import json, sys
+	show = json.load(open(sys.argv[1]))
+	log = json.load(open(sys.argv[2]))[0]
+	diff = show.pop("diff")
+	assert show == log, (show, log)
+	assert diff == {"inserted": [], "deleted": [sys.argv[3]], "superseded": []}, diff
+	EOF
+'
+
+test_expect_success 'show UUID of a live node prints its fields' '
+	xmap -C repo show "$U2" >actual &&
+	cat >expect <<-EOF &&
+	id $U2
+	status live
+	agent robot-1
+	t 2.5
+	product cam-2
+	quality.score 0.2
+	descriptors orb 4x1
+	keypoints 1
+	landmarks 1
+	edge odometry $U1 t=[1,0,0] q=[1,0,0,0]
+	EOF
+	test_cmp expect actual
+'
+
+test_expect_success 'show UUID of a node with only edges' '
+	printf "{\"id\":\"%s\",\"edges\":[{\"to\":\"%s\",\"kind\":\"merge\",\"translation\":[0.5,-2,3],\"rotation\":[0,0,0,1]},{\"to\":\"%s\",\"kind\":\"localisation\"}]}\n" \
+		"$U3" "$U1" "$U2" >three.jsonl &&
+	xmap -C repo record --nodes "$TRASH/three.jsonl" >/dev/null &&
+	xmap -C repo show "$U3" >actual &&
+	cat >expect <<-EOF &&
+	id $U3
+	status live
+	agent robot-1
+	keypoints 0
+	landmarks 0
+	edge merge $U1 t=[0.5,-2,3] q=[0,0,0,1]
+	edge localisation $U2 t=[0,0,0] q=[1,0,0,0]
+	EOF
+	test_cmp expect actual
+'
+
+test_expect_success 'show UUID --json of a live node is its JSON line plus status' '
+	xmap -C repo show --json "$U2" >out &&
+	test_json_valid out &&
+	xmap -C repo export >export.jsonl &&
+	grep "\"id\":\"$U2\"" export.jsonl >line &&
+	python3 - out line <<-\EOF
+	import json, sys
+	show = json.load(open(sys.argv[1]))
+	line = json.load(open(sys.argv[2]))
+	assert show.pop("status") == "live"
+	assert show == line, (show, line)
+	EOF
+'
+
+test_expect_success 'show UUID of a deleted node, and --json' '
+	xmap -C repo delete "$U3" >/dev/null &&
+	xmap -C repo show "$U3" >actual &&
+	printf "id %s\nstatus deleted\n" "$U3" >expect &&
+	test_cmp expect actual &&
+	xmap -C repo show --json "$U3" >out &&
+	test_json_valid out &&
+	python3 -c "
+import json, sys
+j = json.load(open(\"out\"))
+assert j == {\"tombstone\": \"$U3\", \"status\": \"deleted\"}, j
+"
+'
+
+test_expect_success 'show UUID of a superseded node' '
+	printf "{\"tombstone\":\"%s\",\"superseded_by\":\"%s\",\"translation\":[1,2,3],\"rotation\":[1,0,0,0]}\n" \
+		"$U7" "$U2" >sup.jsonl &&
+	xmap -C repo record --nodes "$TRASH/sup.jsonl" >/dev/null &&
+	xmap -C repo show "$U7" >actual &&
+	cat >expect <<-EOF &&
+	id $U7
+	status superseded
+	superseded-by $U2 t=[1,2,3] q=[1,0,0,0]
+	EOF
+	test_cmp expect actual &&
+	xmap -C repo show --json "$U7" >out &&
+	test "$(json_get out "j[\"status\"]")" = superseded &&
+	test "$(json_get out "j[\"superseded_by\"]")" = "$U2"
+'
+
+test_expect_success 'state prints the tree of a revision in full' '
+	for rev in HEAD HEAD~1 HEAD~3 main $C1 $(git -C repo rev-parse --short $C2) refs/heads/main; do
+		git -C repo rev-parse "$rev^{tree}" >expect &&
+		xmap -C repo state "$rev" >actual &&
+		test_cmp expect actual || return 1
+	done &&
+	xmap -C repo state >actual &&
+	git -C repo rev-parse HEAD^{tree} >expect &&
+	test_cmp expect actual
+'
+
+test_expect_success 'stats prints the counts of the summary' '
+	git -C repo ls-tree -r -l HEAD nodes tombstones >blobs &&
+	bytes=$(awk "{ s += \$4 } END { print s }" blobs) &&
+	xmap -C repo stats >actual &&
+	cat >expect <<-EOF &&
+	state $(git -C repo rev-parse HEAD^{tree})
+	nodes 2
+	edges 1
+	tombstones 2
+	bytes $bytes
+	EOF
+	test_cmp expect actual
+'
+
+test_expect_success 'stats REV' '
+	xmap -C repo stats $C1 >actual &&
+	git -C repo ls-tree -r -l $C1 nodes >blobs &&
+	bytes=$(awk "{ s += \$4 } END { print s }" blobs) &&
+	cat >expect <<-EOF &&
+	state $S1
+	nodes 2
+	edges 1
+	tombstones 0
+	bytes $bytes
+	EOF
+	test_cmp expect actual &&
+	xmap -C repo stats $C2 >actual &&
+	grep "^state $S2$" actual &&
+	grep "^nodes 1$" actual &&
+	grep "^edges 1$" actual &&
+	grep "^tombstones 1$" actual
+'
+
+test_expect_success 'stats --json' '
+	xmap -C repo stats --json >out &&
+	test_json_valid out &&
+	xmap -C repo stats >text &&
+	python3 - out text <<-\EOF
+	import json, sys
+	j = json.load(open(sys.argv[1]))
+	text = dict(l.split() for l in open(sys.argv[2]))
+	assert sorted(j) == ["bytes", "edges", "nodes", "state", "tombstones"], j
+	assert j["state"] == text["state"]
+	for k in ("nodes", "edges", "tombstones", "bytes"):
+	    assert j[k] == int(text[k]), k
+	EOF
+'
+
+test_done
