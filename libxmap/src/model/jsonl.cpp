@@ -39,6 +39,19 @@ std::string_view string(od::value v, std::string_view what) {
   return s;
 }
 
+std::string_view base64_text(od::value v, std::string_view what) {
+  od::raw_json_string raw;
+  if (v.get_raw_json_string().get(raw)) throw ParseError{fmt::format("{} must be a string", what)};
+  const char* begin = raw.raw();
+  // The raw string ends at its closing quote: the on-demand parser already found it.
+  const char* end = begin;
+  while (*end != '"') {
+    if (*end == '\\') throw ParseError{fmt::format("{} is not valid base64", what)};
+    ++end;
+  }
+  return {begin, size_t(end - begin)};
+}
+
 Uuid uuid(od::value v, std::string_view what) {
   std::string_view s = string(v, what);
   auto u = Uuid::parse(s);
@@ -157,7 +170,8 @@ void parse_node_field(Node& n, std::string_view k, od::value v, std::vector<uint
         n.descriptors.size = static_cast<uint32_t>(b);
         has_bytes = true;
       } else if (dk == "data") {
-        std::string_view s = string(f.value(), "descriptors.data");
+        // Base64 has no escapes: read it in place rather than unescaping a copy.
+        std::string_view s = base64_text(f.value(), "descriptors.data");
         if (!base64_decode(s, n.descriptors.data)) throw ParseError{"descriptors.data is not valid base64"};
         has_data = true;
       } else {

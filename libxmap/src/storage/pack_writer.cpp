@@ -43,13 +43,27 @@ Status write_all(int fd, const void* data, size_t size, const std::string& path)
 
 // Writes `parts` to a new temporary file in `dir`, fsyncs it and renames it to `final_path`.
 Status write_durably(const std::string& dir, const std::string& final_path,
-                     std::initializer_list<std::string_view> parts) {
+                     const std::vector<std::string_view>& parts) {
   std::string tmp = dir + "/tmp_xmap_XXXXXX";
   int fd = ::mkstemp(tmp.data());
   if (fd < 0) return errno_status("unable to create", tmp);
   Status s;
-  for (std::string_view part : parts)
-    if (s.ok()) s = write_all(fd, part.data(), part.size(), tmp);
+  // Coalesce small parts (trees, small nodes) into 1 MiB writes.
+  std::string pending;
+  for (std::string_view part : parts) {
+    if (!s.ok()) break;
+    if (part.size() < 65536) {
+      pending.append(part);
+      if (pending.size() < (1u << 20)) continue;
+      part = {};
+    }
+    if (!pending.empty()) {
+      s = write_all(fd, pending.data(), pending.size(), tmp);
+      pending.clear();
+    }
+    if (s.ok() && !part.empty()) s = write_all(fd, part.data(), part.size(), tmp);
+  }
+  if (s.ok() && !pending.empty()) s = write_all(fd, pending.data(), pending.size(), tmp);
   if (s.ok() && ::fsync(fd) != 0) s = errno_status("unable to fsync", tmp);
   if (s.ok() && ::fchmod(fd, 0444) != 0) s = errno_status("unable to chmod", tmp);
   if (::close(fd) != 0 && s.ok()) s = errno_status("unable to close", tmp);
@@ -87,30 +101,31 @@ Oid PackWriter::add(ObjectType type, std::string_view data) {
 
 void PackWriter::add(ObjectType type, std::string_view data, const Oid& id) {
   if (!seen_.insert(id).second || exists_(id)) return;
-  size_t start = body_.size();
+  uLong bound = compressBound(data.size());
+  Chunk chunk{std::unique_ptr<char[]>(new char[16 + bound]), 0};
+  char* out = chunk.data.get();
   // Entry header: type and size, little-endian base-128 with the type in the first byte.
   uint64_t size = data.size();
   uint8_t c = static_cast<uint8_t>((uint8_t(type) << 4) | (size & 15));
   size >>= 4;
+  size_t n = 0;
   while (size) {
-    body_.push_back(static_cast<char>(c | 0x80));
+    out[n++] = static_cast<char>(c | 0x80);
     c = size & 0x7f;
     size >>= 7;
   }
-  body_.push_back(static_cast<char>(c));
+  out[n++] = static_cast<char>(c);
   // Descriptors do not compress; small objects (trees, small nodes) do a little, cheaply.
   int level = data.size() > 4096 ? Z_NO_COMPRESSION : Z_BEST_SPEED;
-  uLongf bound = compressBound(data.size());
-  size_t at = body_.size();
-  body_.resize(at + bound);
   uLongf out_len = bound;
-  int rc = compress2(reinterpret_cast<Bytef*>(body_.data() + at), &out_len,
-                     reinterpret_cast<const Bytef*>(data.data()), data.size(), level);
+  int rc = compress2(reinterpret_cast<Bytef*>(out + n), &out_len, reinterpret_cast<const Bytef*>(data.data()),
+                     data.size(), level);
   if (rc != Z_OK) throw std::bad_alloc();  // only Z_MEM_ERROR is possible with a sized buffer
-  body_.resize(at + out_len);
-  uint32_t crc = static_cast<uint32_t>(
-      crc32(0, reinterpret_cast<const Bytef*>(body_.data() + start), uInt(body_.size() - start)));
-  entries_.push_back({id, 12 + start, crc});
+  chunk.size = n + out_len;
+  uint32_t crc = static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(out), uInt(chunk.size)));
+  entries_.push_back({id, 12 + body_size_, crc});
+  body_size_ += chunk.size;
+  chunks_.push_back(std::move(chunk));
 }
 
 Status PackWriter::finish(std::string* name) {
@@ -120,7 +135,7 @@ Status PackWriter::finish(std::string* name) {
   put_be32(header, static_cast<uint32_t>(entries_.size()));
   Sha1Hasher ph;
   ph.update(header.data(), header.size());
-  ph.update(body_.data(), body_.size());
+  for (const Chunk& c : chunks_) ph.update(c.data.get(), c.size);
   Sha1 pack_sum = ph.finish();
   std::string base = pack_dir_ + "/pack-" + to_hex(pack_sum);
 
@@ -154,15 +169,19 @@ Status PackWriter::finish(std::string* name) {
 
   std::string_view sum(reinterpret_cast<const char*>(pack_sum.data()), 20);
   // The pack lands before its index: readers find packs by their .idx.
-  XMAP_TRY(write_durably(pack_dir_, base + ".pack", {header, body_, sum}));
-  XMAP_TRY(write_durably(pack_dir_, base + ".idx", {idx}));
+  std::vector<std::string_view> pack_parts{header};
+  for (const Chunk& c : chunks_) pack_parts.emplace_back(c.data.get(), c.size);
+  pack_parts.push_back(sum);
+  XMAP_TRY(write_durably(pack_dir_, base + ".pack", pack_parts));
+  XMAP_TRY(write_durably(pack_dir_, base + ".idx", {std::string_view(idx)}));
   int dfd = ::open(pack_dir_.c_str(), O_RDONLY | O_DIRECTORY);
   if (dfd < 0) return errno_status("unable to open", pack_dir_);
   int rc = ::fsync(dfd);
   ::close(dfd);
   if (rc != 0) return errno_status("unable to fsync", pack_dir_);
   if (name) *name = base;
-  body_.clear();
+  chunks_.clear();
+  body_size_ = 0;
   entries_.clear();
   return Status::Ok();
 }

@@ -3,6 +3,8 @@
 // on write speed and descriptors do not compress, so large blobs are stored (zlib level 0).
 #pragma once
 
+#include <functional>
+#include <memory>
 #include <string>
 #include <string_view>
 #include <unordered_set>
@@ -40,7 +42,14 @@ class PackWriter {
   };
   std::string pack_dir_;
   std::function<bool(const Oid&)> exists_;
-  std::string body_;  // packed entries after the 12-byte header
+  // Packed entries after the 12-byte header, one buffer each: no reallocation copies the
+  // pack, and no buffer is zero-filled before zlib writes it.
+  struct Chunk {
+    std::unique_ptr<char[]> data;
+    size_t size;
+  };
+  std::vector<Chunk> chunks_;
+  uint64_t body_size_ = 0;
   std::vector<Entry> entries_;
   struct OidHash {
     size_t operator()(const Oid& o) const {

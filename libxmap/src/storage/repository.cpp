@@ -40,7 +40,8 @@ class PackBatch final : public WriteBatch {
   PackBatch(git_repository* repo, const Format& format, std::string pack_dir)
       : repo_(repo), format_(format), pack_(std::move(pack_dir), [this](const Oid& id) {
           git_oid g = git::to_git(id);
-          return odb_ && git_odb_exists(odb_.get(), &g) == 1;
+          // Without the refresh a miss costs a lookup, not a rescan of objects/pack.
+          return odb_ && git_odb_exists_ext(odb_.get(), &g, GIT_ODB_LOOKUP_NO_REFRESH) == 1;
         }) {
     git_odb* odb = nullptr;
     if (git_repository_odb(&odb, repo_) == 0) odb_.reset(odb);
