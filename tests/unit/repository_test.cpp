@@ -143,7 +143,7 @@ TEST(Repository, RandomHistoriesKeepSummaryAndDiffExact) {
       if (action == 4 && commits.size() > 1) {
         auto r = revert_patch(repo, commits.back(), opts(step));
         if (r.ok()) commits.push_back(r->commit.id);
-        else EXPECT_EQ(r.status().code(), Code::conflict) << r.status().message();
+        else EXPECT_EQ(r.status().code(), Code::invalid) << r.status().message();
       } else {
         std::set<Uuid> gone;
         if (action >= 2 && !live.empty()) {
@@ -186,27 +186,10 @@ TEST(Repository, RandomHistoriesKeepSummaryAndDiffExact) {
   }
 }
 
-TEST(Repository, RevertRestoresTheParentState) {
+TEST(Repository, RevertDeletesWhatThePatchInserted) {
   testing::TempDir d;
   Repository repo = make_repo(d.path() + "/r");
   std::mt19937_64 rng(14);
-  Node a = testing::make_node(rng, 2, 0);
-  ASSERT_TRUE(canonicalize(a).ok());
-  PatchInput p;
-  p.inserts = {{a, 1}};
-  Oid before = head_state(repo);
-  auto r = record_patch(repo, p, "in", opts());
-  ASSERT_TRUE(r.ok());
-  auto inv = revert_patch(repo, r->commit.id, opts());
-  ASSERT_TRUE(inv.ok()) << inv.status().message();
-  EXPECT_EQ(inv->commit.tree, before);
-  EXPECT_EQ(revert_patch(repo, *repo.resolve("HEAD~2"), opts()).status().code(), Code::invalid);  // root
-}
-
-TEST(Repository, RevertRefusesWhenLaterPatchesDependOnIt) {
-  testing::TempDir d;
-  Repository repo = make_repo(d.path() + "/r");
-  std::mt19937_64 rng(15);
   Node a = testing::make_node(rng, 2, 0), b = testing::make_node(rng, 2, 0);
   b.edges.push_back(Edge{a.id, EdgeKind::odometry, {}, std::nullopt});
   ASSERT_TRUE(canonicalize(a).ok());
@@ -214,12 +197,21 @@ TEST(Repository, RevertRefusesWhenLaterPatchesDependOnIt) {
   PatchInput pa, pb;
   pa.inserts = {{a, 1}};
   pb.inserts = {{b, 1}};
+  Oid before = head_state(repo);
   auto ra = record_patch(repo, pa, "in", opts());
   ASSERT_TRUE(ra.ok());
   ASSERT_TRUE(record_patch(repo, pb, "in", opts()).ok());
+  // b's edge into a resolves through a's tombstone: the revert needs no later patch undone.
   auto inv = revert_patch(repo, ra->commit.id, opts());
-  EXPECT_EQ(inv.status().code(), Code::conflict);
-  EXPECT_NE(inv.status().message().find(b.id.to_string()), std::string::npos);
+  ASSERT_TRUE(inv.ok()) << inv.status().message();
+  EXPECT_EQ(inv->deleted, 1u);
+  EXPECT_EQ(live_set(repo, head_state(repo)), std::set<Uuid>{b.id});
+  EXPECT_TRUE(fsck_state(repo, head_state(repo))->ok());
+  EXPECT_EQ(diff_states(repo, before, head_state(repo))->inserted, std::vector<Uuid>{b.id});
+  // Nothing left to revert, a deletion cannot be inverted, and neither can the root.
+  EXPECT_EQ(revert_patch(repo, ra->commit.id, opts()).status().code(), Code::invalid);
+  EXPECT_EQ(revert_patch(repo, inv->commit.id, opts()).status().code(), Code::invalid);
+  EXPECT_EQ(revert_patch(repo, *repo.resolve("HEAD~3"), opts()).status().code(), Code::invalid);
 }
 
 TEST(Repository, DeletedNodesNeverComeBack) {
