@@ -30,7 +30,8 @@ target_link_libraries(xmap_storage PUBLIC xmap_model
 add_library(xmap_merge STATIC
   src/merge/diff.cpp
   src/merge/fsck.cpp
-  src/merge/revert.cpp)
+  src/merge/revert.cpp
+  src/merge/merge.cpp)
 target_link_libraries(xmap_merge PUBLIC xmap_storage PRIVATE xmap_warnings)
 
 # The whole library, for the CLI and tests.

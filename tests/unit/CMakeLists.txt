@@ -1,6 +1,7 @@
 add_executable(xmap_unit_tests
   codec_test.cpp
   jsonl_test.cpp
-  repository_test.cpp)
+  repository_test.cpp
+  merge_test.cpp)
 target_link_libraries(xmap_unit_tests PRIVATE xmap GTest::gtest_main xmap_warnings)
 gtest_discover_tests(xmap_unit_tests)

@@ -43,7 +43,7 @@ Status write_all(int fd, const void* data, size_t size, const std::string& path)
 
 // Writes `parts` to a new temporary file in `dir`, fsyncs it and renames it to `final_path`.
 Status write_durably(const std::string& dir, const std::string& final_path,
-                     const std::vector<std::string_view>& parts) {
+                     const std::vector<std::string_view>& parts, bool durable) {
   std::string tmp = dir + "/tmp_xmap_XXXXXX";
   int fd = ::mkstemp(tmp.data());
   if (fd < 0) return errno_status("unable to create", tmp);
@@ -64,7 +64,7 @@ Status write_durably(const std::string& dir, const std::string& final_path,
     if (s.ok() && !part.empty()) s = write_all(fd, part.data(), part.size(), tmp);
   }
   if (s.ok() && !pending.empty()) s = write_all(fd, pending.data(), pending.size(), tmp);
-  if (s.ok() && ::fsync(fd) != 0) s = errno_status("unable to fsync", tmp);
+  if (s.ok() && durable && ::fsync(fd) != 0) s = errno_status("unable to fsync", tmp);
   if (s.ok() && ::fchmod(fd, 0444) != 0) s = errno_status("unable to chmod", tmp);
   if (::close(fd) != 0 && s.ok()) s = errno_status("unable to close", tmp);
   if (s.ok() && ::rename(tmp.c_str(), final_path.c_str()) != 0) s = errno_status("unable to rename", tmp);
@@ -90,8 +90,8 @@ Oid hash_object(ObjectType type, std::string_view data) {
   return o;
 }
 
-PackWriter::PackWriter(std::string pack_dir, std::function<bool(const Oid&)> exists)
-    : pack_dir_(std::move(pack_dir)), exists_(std::move(exists)) {}
+PackWriter::PackWriter(std::string pack_dir, bool durable, std::function<bool(const Oid&)> exists)
+    : pack_dir_(std::move(pack_dir)), durable_(durable), exists_(std::move(exists)) {}
 
 Oid PackWriter::add(ObjectType type, std::string_view data) {
   Oid id = hash_object(type, data);
@@ -172,13 +172,15 @@ Status PackWriter::finish(std::string* name) {
   std::vector<std::string_view> pack_parts{header};
   for (const Chunk& c : chunks_) pack_parts.emplace_back(c.data.get(), c.size);
   pack_parts.push_back(sum);
-  XMAP_TRY(write_durably(pack_dir_, base + ".pack", pack_parts));
-  XMAP_TRY(write_durably(pack_dir_, base + ".idx", {std::string_view(idx)}));
-  int dfd = ::open(pack_dir_.c_str(), O_RDONLY | O_DIRECTORY);
-  if (dfd < 0) return errno_status("unable to open", pack_dir_);
-  int rc = ::fsync(dfd);
-  ::close(dfd);
-  if (rc != 0) return errno_status("unable to fsync", pack_dir_);
+  XMAP_TRY(write_durably(pack_dir_, base + ".pack", pack_parts, durable_));
+  XMAP_TRY(write_durably(pack_dir_, base + ".idx", {std::string_view(idx)}, durable_));
+  if (durable_) {
+    int dfd = ::open(pack_dir_.c_str(), O_RDONLY | O_DIRECTORY);
+    if (dfd < 0) return errno_status("unable to open", pack_dir_);
+    int rc = ::fsync(dfd);
+    ::close(dfd);
+    if (rc != 0) return errno_status("unable to fsync", pack_dir_);
+  }
   if (name) *name = base;
   chunks_.clear();
   body_size_ = 0;

@@ -24,7 +24,8 @@ class PackWriter {
  public:
   // `pack_dir` is objects/pack of the repository. `exists` tells whether the repository
   // already has an object, so that it is not written twice.
-  PackWriter(std::string pack_dir, std::function<bool(const Oid&)> exists);
+  // `durable` fsyncs the pack, its index and the directory before they become visible.
+  PackWriter(std::string pack_dir, bool durable, std::function<bool(const Oid&)> exists);
 
   Oid add(ObjectType type, std::string_view data);
   // Adds an object whose id the caller has computed with hash_object.
@@ -41,6 +42,7 @@ class PackWriter {
     uint32_t crc;
   };
   std::string pack_dir_;
+  bool durable_;
   std::function<bool(const Oid&)> exists_;
   // Packed entries after the 12-byte header, one buffer each: no reallocation copies the
   // pack, and no buffer is zero-filled before zlib writes it.

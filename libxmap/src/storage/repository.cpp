@@ -15,6 +15,8 @@ struct Repository::Impl {
   git::RepoPtr repo;
   Format format;
   std::string git_dir;
+  std::string branch;  // empty: HEAD's
+  bool durable = true;
 };
 
 namespace {
@@ -37,8 +39,8 @@ std::string commit_object(const Oid& tree, std::span<const Oid> parents, const S
 
 class PackBatch final : public WriteBatch {
  public:
-  PackBatch(git_repository* repo, const Format& format, std::string pack_dir)
-      : repo_(repo), format_(format), pack_(std::move(pack_dir), [this](const Oid& id) {
+  PackBatch(git_repository* repo, const Format& format, std::string pack_dir, bool durable)
+      : repo_(repo), format_(format), pack_(std::move(pack_dir), durable, [this](const Oid& id) {
           git_oid g = git::to_git(id);
           // Without the refresh a miss costs a lookup, not a rescan of objects/pack.
           return odb_ && git_odb_exists_ext(odb_.get(), &g, GIT_ODB_LOOKUP_NO_REFRESH) == 1;
@@ -130,7 +132,7 @@ Result<Repository> Repository::init(const std::string& path, const InitOptions& 
   }
 
   // The canonical root: the same bytes, so the same commit id, on every robot.
-  PackWriter pack(repo.git_dir() + "objects/pack", [](const Oid&) { return false; });
+  PackWriter pack(repo.git_dir() + "objects/pack", true, [](const Oid&) { return false; });
   std::vector<TreeEntry> root{
       {"format", 0100644, pack.add(ObjectType::blob, options.format.serialize())},
       {"summary", 0100644, pack.add(ObjectType::blob, Summary{}.serialize())}};
@@ -179,9 +181,33 @@ Result<Oid> Repository::resolve(std::string_view rev) const {
 
 Result<Oid> Repository::head() const {
   git_oid g;
-  int rc = git_reference_name_to_id(&g, impl_->repo.get(), "HEAD");
-  if (rc < 0) return git::error(rc, "unable to resolve HEAD");
+  const char* ref = impl_->branch.empty() ? "HEAD" : impl_->branch.c_str();
+  int rc = git_reference_name_to_id(&g, impl_->repo.get(), ref);
+  if (rc < 0) return git::error(rc, fmt::format("unable to resolve {}", ref));
   return git::from_git(g);
+}
+
+void Repository::use_branch(std::string ref) { impl_->branch = std::move(ref); }
+
+void Repository::set_durable(bool durable) {
+  impl_->durable = durable;
+  git_libgit2_opts(GIT_OPT_ENABLE_FSYNC_GITDIR, durable ? 1 : 0);
+}
+
+Result<std::optional<Oid>> Repository::merge_base(const Oid& a, const Oid& b) const {
+  git_oid out, ga = git::to_git(a), gb = git::to_git(b);
+  int rc = git_merge_base(&out, impl_->repo.get(), &ga, &gb);
+  if (rc == GIT_ENOTFOUND) return std::optional<Oid>();
+  if (rc < 0) return git::error(rc, "unable to find a merge base");
+  return std::optional<Oid>(git::from_git(out));
+}
+
+Result<bool> Repository::is_ancestor(const Oid& ancestor, const Oid& commit) const {
+  if (ancestor == commit) return true;
+  git_oid ga = git::to_git(ancestor), gc = git::to_git(commit);
+  int rc = git_graph_descendant_of(impl_->repo.get(), &gc, &ga);
+  if (rc < 0) return git::error(rc, "unable to walk history");
+  return rc == 1;
 }
 
 Result<CommitInfo> Repository::read_commit(const Oid& id) const {
@@ -313,7 +339,8 @@ Result<std::vector<Repository::TreeItem>> Repository::list_tree(const Oid& tree)
 }
 
 std::unique_ptr<WriteBatch> Repository::begin_write() {
-  return std::make_unique<PackBatch>(impl_->repo.get(), impl_->format, impl_->git_dir + "objects/pack");
+  return std::make_unique<PackBatch>(impl_->repo.get(), impl_->format, impl_->git_dir + "objects/pack",
+                                     impl_->durable);
 }
 
 Status Repository::update_head(const Oid& expected, const Oid& target, std::string_view reflog_message) {
@@ -321,9 +348,9 @@ Status Repository::update_head(const Oid& expected, const Oid& target, std::stri
   git_reference* head = nullptr;
   XMAP_GIT(git_reference_lookup(&head, repo, "HEAD"), "unable to read HEAD");
   git::RefPtr h(head);
-  std::string branch = git_reference_type(head) == GIT_REFERENCE_SYMBOLIC
-                           ? git_reference_symbolic_target(head)
-                           : "HEAD";
+  std::string branch = !impl_->branch.empty()                         ? impl_->branch
+                       : git_reference_type(head) == GIT_REFERENCE_SYMBOLIC ? git_reference_symbolic_target(head)
+                                                                          : "HEAD";
   git_oid want = git::to_git(target), old = git::to_git(expected);
   git_reference* out = nullptr;
   std::string msg(reflog_message);
@@ -333,6 +360,15 @@ Status Repository::update_head(const Oid& expected, const Oid& target, std::stri
   if (rc == GIT_ELOCKED)
     return Error(Code::locked, "'{}' is locked by another process; nothing was changed", branch);
   XMAP_GIT(rc, fmt::format("unable to update '{}'", branch));
+  git_reference_free(out);
+  return Status::Ok();
+}
+
+Status Repository::update_ref_for_test(const std::string& ref, const Oid& target) {
+  git_reference* out = nullptr;
+  git_oid g = git::to_git(target);
+  XMAP_GIT(git_reference_create(&out, impl_->repo.get(), ref.c_str(), &g, 1, "xmap: set"),
+           fmt::format("unable to set '{}'", ref));
   git_reference_free(out);
   return Status::Ok();
 }

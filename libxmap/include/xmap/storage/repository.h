@@ -117,7 +117,19 @@ class Repository {
 
   // A revision in git's syntax (HEAD~1, ids, ref names) to a commit. Code::not_found otherwise.
   Result<Oid> resolve(std::string_view rev) const;
+  // The commit of the branch this repository writes to: HEAD's, unless use_branch() chose one.
   Result<Oid> head() const;
+  // Makes head() and update_head() work on `ref` (e.g. "refs/heads/robot3") instead of HEAD's
+  // branch: simulations keep many robots as branches of one object store.
+  void use_branch(std::string ref);
+  // Whether writes fsync packs and refs (default true). Off only for simulations, whose
+  // repositories are scratch.
+  void set_durable(bool durable);
+
+  // The best common ancestor of two commits, nullopt when they share none.
+  Result<std::optional<Oid>> merge_base(const Oid& a, const Oid& b) const;
+  // True when `ancestor` is `commit` or reachable from it.
+  Result<bool> is_ancestor(const Oid& ancestor, const Oid& commit) const;
   Result<CommitInfo> read_commit(const Oid& commit) const;
   // Commits reachable from `from`, newest first (git's default order), at most `limit`.
   Result<std::vector<Oid>> history(const Oid& from, size_t limit) const;
@@ -147,6 +159,9 @@ class Repository {
   // Moves the current branch from `expected` to `target` by compare-and-swap: Code::
   // not_fast_forward when another writer moved it first, Code::locked when its lock is held.
   Status update_head(const Oid& expected, const Oid& target, std::string_view reflog_message);
+
+  // Points `ref` at `target` unconditionally (creating it): for tests and simulations.
+  Status update_ref_for_test(const std::string& ref, const Oid& target);
 
   // Repository configuration (git config), empty when unset.
   std::string config_string(const std::string& key) const;
