@@ -7,7 +7,7 @@ packages="
   build-essential cmake pkg-config ninja-build git
   libgit2-dev libeigen3-dev libcli11-dev libfmt-dev
   libgtest-dev libgmock-dev nlohmann-json3-dev libsimdjson-dev
-  libssl-dev zlib1g-dev groff-base
+  libssl-dev zlib1g-dev groff-base python3
 "
 
 missing=""

@@ -4,6 +4,7 @@
 // the same input (read, parse, encode, hash, compress, crc32, pack checksum, write + fsync) to
 // show where its time goes and how close it is to the disk's limit.
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
@@ -11,6 +12,7 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <memory>
 
 #include <fmt/format.h>
 
@@ -66,7 +68,8 @@ std::string fast_import_stream(const std::vector<xmap::Node>& nodes, const std::
 }
 
 struct Stages {
-  double read = 0, parse = 0, encode = 0, hash = 0, compress = 0, crc = 0, checksum = 0, write = 0;
+  double read = 0, parse = 0, encode = 0, encode_to = 0, hash = 0, compress = 0, crc = 0, checksum = 0, write = 0;
+  double touch = 0;  // first touch of as much fresh memory as there are node bytes
   size_t json_bytes = 0, node_bytes = 0, pack_bytes = 0;
   uint32_t sink = 0;  // keeps the checksums observable
 };
@@ -103,12 +106,21 @@ Stages time_stages(const std::string& jsonl_path, const std::string& scratch) {
   st.parse = bench::since(t0);
   if (!parsed.ok()) throw bench::Error("parse: " + parsed.status().message());
 
+  // record_patch encodes each node with encode_to into one reused buffer; xmap::encode makes a
+  // fresh string a node, which the later stages need.
+  t0 = Clock::now();
+  std::string buffer;
+  for (const auto& ins : parsed->inserts) {
+    buffer.clear();
+    xmap::encode_to(ins.node, buffer);
+    st.node_bytes += buffer.size();
+  }
+  st.encode_to = bench::since(t0);
   t0 = Clock::now();
   std::vector<std::string> blobs;
   blobs.reserve(parsed->inserts.size());
   for (const auto& ins : parsed->inserts) blobs.push_back(xmap::encode(ins.node));
   st.encode = bench::since(t0);
-  for (const auto& b : blobs) st.node_bytes += b.size();
 
   t0 = Clock::now();
   std::vector<xmap::Oid> ids;
@@ -116,35 +128,46 @@ Stages time_stages(const std::string& jsonl_path, const std::string& scratch) {
   for (const auto& b : blobs) ids.push_back(xmap::hash_object(xmap::ObjectType::blob, b));
   st.hash = bench::since(t0);
 
-  // As PackWriter::add: stored (level 0) above 4 KiB, else level 1, into one growing body.
-  std::string body;
-  body.reserve(st.node_bytes + blobs.size() * 64);
-  std::vector<std::pair<size_t, size_t>> spans;
+  // As PackWriter::add: one uninitialised buffer an object, stored (level 0) above 4 KiB,
+  // else level 1.
+  struct Chunk {
+    std::unique_ptr<char[]> data;
+    size_t size;
+  };
+  std::vector<Chunk> chunks;
+  chunks.reserve(blobs.size());
   t0 = Clock::now();
   for (const auto& b : blobs) {
     int level = b.size() > 4096 ? Z_NO_COMPRESSION : Z_BEST_SPEED;
-    uLongf bound = compressBound(b.size());
-    size_t at = body.size();
-    body.resize(at + bound);
+    uLong bound = compressBound(b.size());
+    Chunk c{std::unique_ptr<char[]>(new char[bound]), 0};
     uLongf out_len = bound;
-    if (compress2(reinterpret_cast<Bytef*>(body.data() + at), &out_len, reinterpret_cast<const Bytef*>(b.data()),
+    if (compress2(reinterpret_cast<Bytef*>(c.data.get()), &out_len, reinterpret_cast<const Bytef*>(b.data()),
                   b.size(), level) != Z_OK)
       throw bench::Error("compress2 failed");
-    body.resize(at + out_len);
-    spans.emplace_back(at, out_len);
+    c.size = out_len;
+    st.pack_bytes += out_len;
+    chunks.push_back(std::move(c));
   }
   st.compress = bench::since(t0);
-  st.pack_bytes = body.size();
 
   t0 = Clock::now();
   uint32_t crc_all = 0;
-  for (auto [at, len] : spans)
-    crc_all ^= static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(body.data() + at), uInt(len)));
+  for (const Chunk& c : chunks)
+    crc_all ^= static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(c.data.get()), uInt(c.size)));
   st.crc = bench::since(t0);
 
   t0 = Clock::now();
-  xmap::Sha1 sum = xmap::sha1(std::span(reinterpret_cast<const uint8_t*>(body.data()), body.size()));
+  xmap::Sha1Hasher hasher;
+  for (const Chunk& c : chunks) hasher.update(c.data.get(), c.size);
+  xmap::Sha1 sum = hasher.finish();
   st.checksum = bench::since(t0);
+
+  // The disk's limit: one write of as many bytes from one buffer (filled before the clock).
+  std::string body;
+  body.reserve(st.pack_bytes);
+  for (const Chunk& c : chunks) body.append(c.data.get(), c.size);
+  chunks.clear();
 
   std::string path = scratch + "/write-test.pack";
   t0 = Clock::now();
@@ -164,6 +187,17 @@ Stages time_stages(const std::string& jsonl_path, const std::string& scratch) {
   st.write = bench::since(t0);
   ::unlink(path.c_str());
   st.sink = crc_all ^ sum[0];
+
+  // The machine's price of fresh memory: every stage above that fills new pages pays it.
+  t0 = Clock::now();
+  {
+    void* m = ::mmap(nullptr, st.node_bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (m == MAP_FAILED) throw bench::Error(fmt::format("mmap: {}", std::strerror(errno)));
+    auto* fresh = static_cast<volatile char*>(m);
+    for (size_t i = 0; i < st.node_bytes; i += 4096) fresh[i] = 1;
+    ::munmap(m, st.node_bytes);
+  }
+  st.touch = bench::since(t0);
   return st;
 }
 
@@ -204,6 +238,7 @@ int run(int argc, char** argv) {
   stream.shrink_to_fit();
 
   std::vector<double> t_record, t_import;
+  std::vector<Stages> runs;  // record's stages in-process, timed between the runs
   fmt::print("\n{:>4}  {:>16}  {:>18}\n", "run", "xmap record (s)", "git fast-import (s)");
   for (int r = 0; r < reps; ++r) {
     std::string xrepo = tmp / fmt::format("xmap-{}", r), grepo = tmp / fmt::format("git-{}.git", r);
@@ -214,6 +249,7 @@ int run(int argc, char** argv) {
         {.argv = bench::git_argv(grepo, {"fast-import", "--quiet"}), .stdin_path = stream_path});
     t_record.push_back(rec.seconds);
     t_import.push_back(imp.seconds);
+    runs.push_back(time_stages(jsonl_path, tmp.path()));
     fmt::print("{:>4}  {:>16.3f}  {:>18.3f}\n", r + 1, rec.seconds, imp.seconds);
     if (r == 0) {
       // Both sides stored the same bytes: the state xmap recorded is the tree fast-import made.
@@ -234,8 +270,6 @@ int run(int argc, char** argv) {
              bench::mb_per_s(double(node_bytes), imp));
 
   // Where record's time goes: the library's stages in-process (median of the runs).
-  std::vector<Stages> runs;
-  for (int r = 0; r < reps; ++r) runs.push_back(time_stages(jsonl_path, tmp.path()));
   auto med = [&](double Stages::*field) {
     std::vector<double> v;
     for (const auto& s : runs) v.push_back(s.*field);
@@ -251,25 +285,31 @@ int run(int argc, char** argv) {
   std::vector<Row> rows{
       {"read input", med(&Stages::read), s0.json_bytes, "JSON"},
       {"parse (parse_patch_jsonl)", med(&Stages::parse), s0.json_bytes, "JSON"},
-      {"encode (xmap::encode)", med(&Stages::encode), s0.node_bytes, "node"},
+      {"encode (xmap::encode_to)", med(&Stages::encode_to), s0.node_bytes, "node"},
       {"hash (hash_object)", med(&Stages::hash), s0.node_bytes, "node"},
-      {"compress (compress2 level 0)", med(&Stages::compress), s0.node_bytes, "node"},
+      {"compress (compress2, level 0)", med(&Stages::compress), s0.node_bytes, "node"},
       {"crc32 of entries", med(&Stages::crc), s0.pack_bytes, "pack"},
       {"pack checksum (SHA-1)", med(&Stages::checksum), s0.pack_bytes, "pack"},
       {"write + fsync (disk limit)", med(&Stages::write), s0.pack_bytes, "pack"},
   };
   double sum = 0;
-  fmt::print("\nrecord's stages in-process (median of {}; MB = 10^6 bytes of the stage's input):\n", reps);
+  fmt::print("\nrecord's stages in-process, on the same file, timed after each run (median of {};\n"
+             "MB = 10^6 bytes of the stage's input; share of the xmap record median):\n", reps);
   fmt::print("  {:<30} {:>9} {:>10} {:>7}\n", "stage", "seconds", "MB/s", "share");
   for (const Row& r : rows) sum += r.seconds;
   for (const Row& r : rows)
     fmt::print("  {:<30} {:>9.4f} {:>10.1f} {:>6.1f}%   ({} bytes)\n", r.name, r.seconds,
                bench::mb_per_s(double(r.bytes), r.seconds), 100 * r.seconds / rec, r.what);
   fmt::print("  {:<30} {:>9.4f} {:>10} {:>6.1f}%\n", "sum of stages", sum, "", 100 * sum / rec);
-  fmt::print("  {:<30} {:>9.4f} {:>10} {:>6.1f}%   (process, repository, lookups, trees, .idx, ref)\n",
+  fmt::print("  {:<30} {:>9.4f} {:>10} {:>6.1f}%   (process, repository, lookups, trees, .idx, ref; noise can make it < 0)\n",
              "rest of xmap record", rec - sum, "", 100 * (rec - sum) / rec);
   fmt::print("  {:<30} {:>9.4f} {:>10.1f} {:>6.1f}%\n", "xmap record (wall)", rec,
              bench::mb_per_s(double(node_bytes), rec), 100.0);
+  fmt::print("  not in the sum:\n");
+  fmt::print("  {:<30} {:>9.4f} {:>10.1f}           (a fresh string a node)\n", "encode (xmap::encode)",
+             med(&Stages::encode), bench::mb_per_s(double(s0.node_bytes), med(&Stages::encode)));
+  fmt::print("  {:<30} {:>9.4f} {:>10.1f}           (this machine's page-fault limit)\n", "first touch of fresh memory",
+             med(&Stages::touch), bench::mb_per_s(double(s0.node_bytes), med(&Stages::touch)));
 
   double ratio = imp / rec;
   fmt::print("\nratio: git fast-import / xmap record = {:.2f}x (target >= {:.0f}x)\n", ratio, kTarget);

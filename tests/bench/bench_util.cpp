@@ -272,6 +272,7 @@ void MapBuilder::init() {
 }
 
 void MapBuilder::add_nodes(uint64_t count, uint64_t chunk, std::string_view label) {
+  std::fflush(stdout);  // progress goes to stderr: keep it after what was printed before
   Clock::time_point t0 = Clock::now();
   std::string file = scratch_ + "/chunk.jsonl";
   std::string text;

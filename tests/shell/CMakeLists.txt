@@ -1,5 +1,17 @@
 # End-to-end tests in git's t/ style, one script per behaviour (see test-lib.sh).
 set(XMAP_SHELL_TESTS
+  t0000-basic
+  t0001-help
+  t1000-init
+  t1100-record
+  t1200-bad-input
+  t1300-delete-revert
+  t1400-log-show
+  t1500-diff
+  t1600-export-roundtrip
+  t1700-fsck
+  t1800-git-compat
+  t2000-merge
 )
 foreach(t ${XMAP_SHELL_TESTS})
   add_test(NAME shell/${t} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${t}.sh)

@@ -248,6 +248,7 @@ repo_commands() {
 	echo "diff HEAD HEAD"
 	echo "export"
 	echo "fsck"
+	echo "merge HEAD"
 }
 
 test_expect_success 'every command refuses a directory that is not a repository (exit 128)' '
@@ -284,7 +285,7 @@ test_expect_success 'every command refuses a directory that does not exist (exit
 	repo_commands >commands &&
 	while read -r cmd; do
 		test_must_fail --code=128 xmap -C no-such-dir $cmd 2>err &&
-		grep "^fatal: not an xmap repository: " err || { echo "failed: $cmd"; return 1; }
+		grep "^fatal: cannot change to .no-such-dir.: " err || { echo "failed: $cmd"; return 1; }
 	done <commands &&
 	! test -e no-such-dir
 '

@@ -212,7 +212,10 @@ test_expect_success 'a node without agent takes the agent of the command' '
 
 test_expect_success 'the agent comes from --agent, else xmap.agent, else user.name, else anonymous' '
 	xmap init who >/dev/null &&
-	rec() { printf "{\"id\":\"%s\"}\n" "$(uuid $1)" | xmap -C who record --nodes - "${@:2}" >/dev/null; } &&
+	rec() {
+		printf "{\"id\":\"%s\"}\n" "$(uuid $1)" >who.jsonl &&
+		xmap -C who record --nodes - "${@:2}" <who.jsonl >/dev/null
+	} &&
 	git config --global user.name tester &&
 	rec 1 &&
 	git config --global user.name "A U Thor" &&
@@ -254,6 +257,79 @@ test_expect_success 'GIT_COMMITTER_DATE sets the commit time; a malformed one is
 	test_line_count = 1 err &&
 	grep "^error: GIT_COMMITTER_DATE" err &&
 	test_repo_unchanged dates before
+'
+
+test_expect_success 'GIT_COMMITTER_DATE may omit the offset; GIT_AUTHOR_DATE is the fallback' '
+	make_nodes 1 --start=3 >d3.jsonl &&
+	GIT_COMMITTER_DATE="@1600000000" xmap -C dates record --nodes "$TRASH/d3.jsonl" >/dev/null &&
+	git -C dates log -1 --format="%at %ad|%ct %cd" --date=raw >actual &&
+	echo "1600000000 1600000000 +0000|1600000000 1600000000 +0000" >expect &&
+	test_cmp expect actual &&
+	make_nodes 1 --start=4 >d4.jsonl &&
+	env -u GIT_COMMITTER_DATE GIT_AUTHOR_DATE="@1500000000 +0100" \
+		"$XMAP" -C dates record --nodes "$TRASH/d4.jsonl" >/dev/null &&
+	git -C dates log -1 --format="%at %ad|%ct %cd" --date=raw >actual &&
+	echo "1500000000 1500000000 +0100|1500000000 1500000000 +0100" >expect &&
+	test_cmp expect actual
+'
+
+test_expect_success 'malformed dates are refused (exit 1) and write nothing' '
+	repo_snapshot dates before &&
+	make_nodes 1 --start=5 >d5.jsonl &&
+	for d in "1700000000 +0000" "@1700000000 +01" "@1700000000 +0160" "@1700000000 0100" \
+		"@17e8 +0000" "@1700000000 +0000 x" "@99999999999999999999 +0000"; do
+		test_must_fail --code=1 env GIT_COMMITTER_DATE="$d" \
+			"$XMAP" -C dates record --nodes "$TRASH/d5.jsonl" 2>err &&
+		test_line_count = 1 err &&
+		grep "^error: GIT_COMMITTER_DATE must look like" err &&
+		test_repo_unchanged dates before || { echo "failed: $d"; return 1; }
+	done
+'
+
+# BUG (see the report): a negative time is not the @SECONDS form, and git cannot read the
+# commit it gives (git fsck --strict: badDateOverflow).
+test_expect_success 'a negative GIT_COMMITTER_DATE is refused (exit 1)' '
+	repo_snapshot dates before &&
+	make_nodes 1 --start=6 >d6.jsonl &&
+	test_must_fail --code=1 env GIT_COMMITTER_DATE="@-5 +0000" \
+		"$XMAP" -C dates record --nodes "$TRASH/d6.jsonl" 2>err &&
+	test_repo_unchanged dates before &&
+	git -C dates fsck --strict --no-progress
+'
+
+test_expect_success 'an invalid xmap.agent is refused (exit 1)' '
+	xmap init badcfg >/dev/null &&
+	git -C badcfg config xmap.agent "two words" &&
+	repo_snapshot badcfg before &&
+	test_must_fail --code=1 xmap -C badcfg record --nodes "$TRASH/d5.jsonl" 2>err &&
+	test_line_count = 1 err &&
+	grep "^error: bad agent name .two words." err &&
+	test_repo_unchanged badcfg before &&
+	xmap -C badcfg record --agent good-name --nodes "$TRASH/d5.jsonl" >/dev/null
+'
+
+test_expect_success 'an upper-case UUID is accepted and written in lower case' '
+	xmap init upper >/dev/null &&
+	printf "{\"id\":\"%s\"}\n{\"id\":\"%s\",\"edges\":[{\"to\":\"%s\"}]}\n" \
+		A0000000-0000-4000-8000-0000000000AB A0000000-0000-4000-8000-0000000000CD \
+		A0000000-0000-4000-8000-0000000000AB >upper.jsonl &&
+	xmap -C upper record --nodes "$TRASH/upper.jsonl" >/dev/null &&
+	git -C upper ls-tree -r --name-only HEAD nodes >paths &&
+	grep "/a0000000-0000-4000-8000-0000000000ab$" paths &&
+	grep "/a0000000-0000-4000-8000-0000000000cd$" paths &&
+	xmap -C upper show A0000000-0000-4000-8000-0000000000CD >show &&
+	grep "^id a0000000-0000-4000-8000-0000000000cd$" show &&
+	grep "^edge odometry a0000000-0000-4000-8000-0000000000ab " show
+'
+
+test_expect_success 'an empty agent or descriptor kind takes the default' '
+	xmap init defaults >/dev/null &&
+	printf "{\"id\":\"%s\",\"agent\":\"\",\"descriptors\":{\"kind\":\"\",\"bytes\":2,\"data\":\"AAE=\"}}\n" \
+		"$(uuid 1)" >defaults.jsonl &&
+	xmap -C defaults record --agent dflt --nodes "$TRASH/defaults.jsonl" >/dev/null &&
+	xmap -C defaults show "$(uuid 1)" >show &&
+	grep "^agent dflt$" show &&
+	grep "^descriptors orb 2x1$" show
 '
 
 test_expect_success 'a missing --nodes file is refused (exit 1) and writes nothing' '

@@ -218,6 +218,49 @@ test_expect_success 'a supersession by a node the state does not know' '
 	refused 1 "superseded by $U9"
 '
 
+test_expect_success 'base64 with non-zero unused bits' '
+	echo "{\"id\": \"$U6\", \"descriptors\": {\"bytes\": 4, \"data\": \"AAECAx==\"}}" >bad.jsonl &&
+	refused 1 "not valid base64"
+'
+
+test_expect_success 'a covariance that is not symmetric, or has a negative diagonal' '
+	sym="1,0.5,0,0,0,0, 0,1,0,0,0,0, 0,0,1,0,0,0, 0,0,0,1,0,0, 0,0,0,0,1,0, 0,0,0,0,0,1" &&
+	echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U1\", \"covariance\": [$sym]}]}" >bad.jsonl &&
+	refused 1 "covariance is not symmetric" &&
+	neg="-1,0,0,0,0,0, 0,1,0,0,0,0, 0,0,1,0,0,0, 0,0,0,1,0,0, 0,0,0,0,1,0, 0,0,0,0,0,1" &&
+	echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U1\", \"covariance\": [$neg]}]}" >bad.jsonl &&
+	refused 1 "covariance diagonal is negative" &&
+	echo "{\"id\": \"$U6\", \"edges\": [{\"to\": \"$U1\", \"covariance\": [1, 2]}]}" >bad.jsonl &&
+	refused 1 "covariance must have 36 numbers"
+'
+
+test_expect_success 'keypoints and landmarks that overflow f32' '
+	d="\"descriptors\": {\"bytes\": 4, \"data\": \"AAECAw==\"}" &&
+	echo "{\"id\": \"$U6\", $d, \"keypoints\": [[1e39, 0]]}" >bad.jsonl &&
+	refused 1 "keypoint is not finite" &&
+	echo "{\"id\": \"$U6\", $d, \"keypoints\": [[1, 0]], \"landmarks\": [[0, -1e39, 0]]}" >bad.jsonl &&
+	refused 1 "landmark is not finite"
+'
+
+test_expect_success 'landmarks that do not fit the keypoints' '
+	d="\"descriptors\": {\"bytes\": 2, \"data\": \"AAECAw==\"}, \"keypoints\": [[1, 0], [2, 0]]" &&
+	echo "{\"id\": \"$U6\", $d, \"landmarks\": [[1, 0, 0], [2, 0, 0]], \"landmark_index\": [1, 0]}" >bad.jsonl &&
+	refused 1 "not strictly increasing" &&
+	echo "{\"id\": \"$U6\", $d, \"landmarks\": [[1, 0, 0]]}" >bad.jsonl &&
+	refused 1 "1 landmarks for 2 keypoints" &&
+	echo "{\"id\": \"$U6\", $d, \"landmarks\": [[1, 0, 0]], \"landmark_index\": [0, 1]}" >bad.jsonl &&
+	refused 1 "2 landmark_index entries for 1 landmarks"
+'
+
+test_expect_success 'bad names: quality key, product, node agent' '
+	echo "{\"id\": \"$U6\", \"quality\": {\"Bad\": 1}}" >bad.jsonl &&
+	refused 1 "bad quality key .Bad." &&
+	echo "{\"id\": \"$U6\", \"product\": \"a\\u0001b\"}" >bad.jsonl &&
+	refused 1 "bad product label" &&
+	echo "{\"id\": \"$U6\", \"agent\": \"two words\"}" >bad.jsonl &&
+	refused 1 "bad agent name .two words."
+'
+
 test_expect_success 'the error names the right line after many good ones' '
 	{ for i in $(seq 10 40); do good $i || return 1; done && echo "{\"id\": \"bad\"}"; } >bad.jsonl &&
 	refused 32 "bad uuid .bad."

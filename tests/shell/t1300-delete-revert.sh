@@ -1,6 +1,10 @@
 #!/usr/bin/env bash
-test_description='xmap delete makes tombstones; xmap revert inverts a patch, restores exact
-states, and refuses when a later patch depends on what it would undo'
+test_description='xmap delete makes tombstones; xmap revert deletes what a patch inserted
+(tombstones are permanent, so deletions cannot be reverted)'
+
+# The revert semantics tested here are those of commit f6d8875 ("revert deletes what a patch
+# inserted instead of restoring the old tree"). doc/commands.md and man/xmap-revert.1 still
+# describe the older plain inverse (exact parent state, deletions come back).
 . "$(dirname "$0")/test-lib.sh"
 
 U1=$(uuid 1) U2=$(uuid 2) U3=$(uuid 3) U4=$(uuid 4) U5=$(uuid 5)
@@ -72,34 +76,21 @@ test_expect_success 'deleting it again is refused (exit 1)' '
 	test_repo_unchanged repo before
 '
 
-test_expect_success 'revert of a delete brings the node back, exactly' '
-	xmap -C repo revert HEAD >out &&
-	patch_line repo 1 0 >expect &&
-	test_cmp expect out &&
-	xmap -C repo state >actual &&
-	test_cmp state-3 actual &&
-	xmap -C repo show "$U3" >show &&
-	grep "^status live$" show &&
-	xmap -C repo stats >stats &&
-	grep "^tombstones 0$" stats &&
-	grep "^nodes 3$" stats &&
-	check_repo repo
+test_expect_success 'delete errors name the argument position' '
+	repo_snapshot repo before &&
+	test_must_fail --code=1 xmap -C repo delete "$U1" "$(uuid 99)" 2>err &&
+	test_line_count = 1 err &&
+	grep "^error: argument:2: no live node $(uuid 99) to delete$" err &&
+	test_repo_unchanged repo before
 '
 
-test_expect_success 'the revert commit names what it reverts' '
-	deleted=$(git -C repo rev-parse HEAD~1) &&
-	git -C repo log -1 --format=%B >actual &&
-	cat >expect <<-EOF &&
-	Revert "delete 1 node"
-
-	This reverts commit $deleted.
-
-	Xmap-Agent: anonymous
-	Xmap-Inserted: 1
-	Xmap-Deleted: 0
-
-	EOF
-	test_cmp expect actual
+test_expect_success 'revert of a delete is refused (exit 1): deleted nodes never come back' '
+	repo_snapshot repo before &&
+	test_must_fail --code=1 xmap -C repo revert HEAD >out 2>err &&
+	test_must_be_empty out &&
+	test_line_count = 1 err &&
+	grep "^error: commit $(git -C repo rev-parse --short=12 HEAD) deleted 1 node(s); deleted nodes never come back" err &&
+	test_repo_unchanged repo before
 '
 
 test_expect_success 'delete of several nodes, including one with edges into it' '
@@ -113,8 +104,8 @@ test_expect_success 'delete of several nodes, including one with edges into it' 
 	echo "drop the start" >expect &&
 	test_cmp expect actual &&
 	xmap -C repo stats >stats &&
-	grep "^nodes 1$" stats &&
-	grep "^tombstones 2$" stats &&
+	grep "^nodes 0$" stats &&
+	grep "^tombstones 3$" stats &&
 	check_repo repo
 '
 
@@ -128,7 +119,7 @@ test_expect_success 'the default subject counts the nodes' '
 	test_cmp expect actual
 '
 
-test_expect_success 'revert of an insert patch gives back the state of its parent' '
+test_expect_success 'revert of an insert patch deletes its nodes: the live map is its parent'"'"'s' '
 	xmap init ins >/dev/null &&
 	make_nodes 3 --edges >p1.jsonl &&
 	make_nodes 2 --edges --start=4 >p2.jsonl &&
@@ -137,31 +128,54 @@ test_expect_success 'revert of an insert patch gives back the state of its paren
 	xmap -C ins revert HEAD >out &&
 	patch_line ins 0 2 >expect &&
 	test_cmp expect out &&
-	xmap -C ins state HEAD~2 >expect &&
-	xmap -C ins state >actual &&
+	xmap -C ins diff HEAD~2 HEAD >diff &&
+	test_must_be_empty diff &&
+	xmap -C ins export HEAD~2 >expect &&
+	xmap -C ins export >export &&
+	grep "^{\"id\":" export >actual &&
 	test_cmp expect actual &&
+	xmap -C ins stats >stats &&
+	grep "^nodes 3$" stats &&
+	grep "^tombstones 2$" stats &&
 	git -C ins ls-tree -r --name-only HEAD tombstones >tombs &&
-	test_must_be_empty tombs &&
+	grep "/$U4$" tombs &&
+	grep "/$U5$" tombs &&
 	check_repo ins
 '
 
-test_expect_success 'nodes taken away by a revert may be recorded again' '
-	xmap -C ins record --nodes "$TRASH/p2.jsonl" >/dev/null &&
-	xmap -C ins state HEAD~2 >expect &&
-	xmap -C ins state >actual &&
+test_expect_success 'the revert commit names what it reverts' '
+	reverted=$(git -C ins rev-parse HEAD~1) &&
+	git -C ins log -1 --format=%B >actual &&
+	cat >expect <<-EOF &&
+	Revert "record 2 inserted, 0 deleted"
+
+	This reverts commit $reverted.
+
+	Xmap-Agent: anonymous
+	Xmap-Inserted: 0
+	Xmap-Deleted: 2
+
+	EOF
 	test_cmp expect actual
 '
 
-test_expect_success 'revert of a revert re-applies the patch' '
-	xmap -C ins revert HEAD >/dev/null &&
-	xmap -C ins revert HEAD >/dev/null &&
-	xmap -C ins state HEAD~2 >expect &&
-	xmap -C ins state >actual &&
-	test_cmp expect actual &&
-	check_repo ins
+test_expect_success 'nodes taken away by a revert cannot be recorded again' '
+	repo_snapshot ins before &&
+	test_must_fail --code=1 xmap -C ins record --nodes "$TRASH/p2.jsonl" 2>err &&
+	test_line_count = 1 err &&
+	grep "^error: $TRASH/p2.jsonl:1: node $U4 was deleted" err &&
+	test_repo_unchanged ins before
 '
 
-test_expect_success 'revert of an older patch that nothing depends on' '
+test_expect_success 'a revert cannot be reverted (it deleted nodes)' '
+	repo_snapshot ins before &&
+	test_must_fail --code=1 xmap -C ins revert HEAD 2>err &&
+	test_line_count = 1 err &&
+	grep "deleted nodes never come back" err &&
+	test_repo_unchanged ins before
+'
+
+test_expect_success 'revert of an older patch: the same state as recording the rest' '
 	xmap init old >/dev/null &&
 	make_nodes 1 >a.jsonl &&
 	make_nodes 1 --start=2 >b.jsonl &&
@@ -169,87 +183,113 @@ test_expect_success 'revert of an older patch that nothing depends on' '
 	xmap -C old record --nodes "$TRASH/a.jsonl" >/dev/null &&
 	xmap -C old record --nodes "$TRASH/b.jsonl" >/dev/null &&
 	xmap -C old record --nodes "$TRASH/c.jsonl" >/dev/null &&
-	xmap -C old revert HEAD~1 >/dev/null &&
+	xmap -C old revert HEAD~1 >out &&
+	grep ": 0 inserted, 1 deleted$" out &&
 	xmap init fresh >/dev/null &&
-	cat a.jsonl c.jsonl | xmap -C fresh record --nodes - >/dev/null &&
+	{ cat a.jsonl c.jsonl && echo "{\"tombstone\":\"$U2\"}"; } >rest.jsonl &&
+	xmap -C fresh record --nodes "$TRASH/rest.jsonl" >/dev/null &&
 	test "$(xmap -C fresh state)" = "$(xmap -C old state)" &&
 	check_repo old
 '
 
 test_expect_success 'revert --json and -m' '
-	xmap -C old revert --json -m "put b back" HEAD >out &&
+	make_nodes 1 --start=4 >d.jsonl &&
+	xmap -C old record --nodes "$TRASH/d.jsonl" >/dev/null &&
+	xmap -C old revert --json -m "drop d" HEAD >out &&
 	test_json_valid out &&
-	test "$(json_get out "j[\"inserted\"]")" = 1 &&
-	test "$(json_get out "j[\"deleted\"]")" = 0 &&
+	test "$(json_get out "j[\"inserted\"]")" = 0 &&
+	test "$(json_get out "j[\"deleted\"]")" = 1 &&
 	test "$(json_get out "j[\"commit\"]")" = "$(git -C old rev-parse HEAD)" &&
+	test "$(json_get out "j[\"state\"]")" = "$(xmap -C old state)" &&
 	git -C old log -1 --format=%s >actual &&
-	echo "put b back" >expect &&
-	test_cmp expect actual &&
+	echo "drop d" >expect &&
+	test_cmp expect actual
+'
+
+# BUG (see the report): doc/commands.md says the body "This reverts commit OID." is always
+# added; since f6d8875 it is left out when -m is given.
+test_expect_success 'revert -m still says which commit it reverts' '
 	git -C old log -1 --format=%b >body &&
 	grep "^This reverts commit $(git -C old rev-parse HEAD~1)\.$" body
 '
 
-test_expect_success 'revert is refused when a later node has an edge into a node it removes' '
+test_expect_success 'revert deletes a node even when a later node has an edge into it' '
 	xmap init dep >/dev/null &&
 	printf "{\"id\":\"%s\"}\n" "$U10" >p10.jsonl &&
 	printf "{\"id\":\"%s\",\"edges\":[{\"to\":\"%s\"}]}\n" "$U11" "$U10" >p11.jsonl &&
 	xmap -C dep record --nodes "$TRASH/p10.jsonl" >/dev/null &&
 	xmap -C dep record --nodes "$TRASH/p11.jsonl" >/dev/null &&
-	repo_snapshot dep before &&
-	test_must_fail --code=1 xmap -C dep revert HEAD~1 >out 2>err &&
-	test_must_be_empty out &&
-	test_line_count = 1 err &&
-	grep "^error: node $U11 .*edge to $U10" err &&
-	test_repo_unchanged dep before
-'
-
-test_expect_success '...and allowed once the dependent patch is reverted first' '
-	xmap -C dep revert HEAD >/dev/null &&
-	xmap -C dep revert HEAD~2 >/dev/null &&
-	xmap -C dep state HEAD~4 >expect &&
-	xmap -C dep state >actual &&
-	test_cmp expect actual &&
+	xmap -C dep revert HEAD~1 >out &&
+	grep ": 0 inserted, 1 deleted$" out &&
+	xmap -C dep show "$U10" >show &&
+	grep "^status deleted$" show &&
+	xmap -C dep show "$U11" >show &&
+	grep "^edge odometry $U10 " show &&
+	xmap -C dep fsck >fsck &&
+	echo "components 1" >expect &&
+	test_cmp expect fsck &&
 	check_repo dep
 '
 
-test_expect_success 'revert is refused when a node it inserted was deleted later' '
+test_expect_success 'revert deletes only the inserted nodes that are still live' '
 	xmap init later >/dev/null &&
-	make_nodes 2 >two.jsonl &&
-	xmap -C later record --nodes "$TRASH/two.jsonl" >/dev/null &&
+	make_nodes 3 >three.jsonl &&
+	xmap -C later record --nodes "$TRASH/three.jsonl" >/dev/null &&
 	xmap -C later delete "$U1" >/dev/null &&
+	xmap -C later revert HEAD~1 >out &&
+	grep ": 0 inserted, 2 deleted$" out &&
+	xmap -C later stats >stats &&
+	grep "^nodes 0$" stats &&
+	grep "^tombstones 3$" stats &&
+	check_repo later
+'
+
+test_expect_success 'revert is refused when nothing it inserted is still live' '
 	repo_snapshot later before &&
-	test_must_fail --code=1 xmap -C later revert HEAD~1 2>err &&
+	test_must_fail --code=1 xmap -C later revert HEAD~2 >out 2>err &&
+	test_must_be_empty out &&
 	test_line_count = 1 err &&
-	grep "^error: .*$U1" err &&
+	grep "^error: no node that commit .* inserted is still live; nothing to revert$" err &&
 	test_repo_unchanged later before
+'
+
+test_expect_success 'revert of a patch that inserted and deleted is refused' '
+	xmap init mixed >/dev/null &&
+	make_nodes 1 >one.jsonl &&
+	xmap -C mixed record --nodes "$TRASH/one.jsonl" >/dev/null &&
+	{ make_nodes 1 --start=2 && echo "{\"delete\":\"$U1\"}"; } >mixed.jsonl &&
+	xmap -C mixed record --nodes "$TRASH/mixed.jsonl" >/dev/null &&
+	repo_snapshot mixed before &&
+	test_must_fail --code=1 xmap -C mixed revert HEAD 2>err &&
+	grep "deleted 1 node(s)" err &&
+	test_repo_unchanged mixed before
+'
+
+test_expect_success 'a patch of tombstone lines only has nothing to revert' '
+	xmap init tomb >/dev/null &&
+	make_nodes 1 >one.jsonl &&
+	xmap -C tomb record --nodes "$TRASH/one.jsonl" >/dev/null &&
+	printf "{\"tombstone\":\"%s\"}\n{\"tombstone\":\"%s\",\"superseded_by\":\"%s\",\"translation\":[1,0,0]}\n" \
+		"$U4" "$U5" "$U1" >tombs.jsonl &&
+	xmap -C tomb record --nodes "$TRASH/tombs.jsonl" >/dev/null &&
+	repo_snapshot tomb before &&
+	test_must_fail --code=1 xmap -C tomb revert HEAD 2>err &&
+	test_line_count = 1 err &&
+	grep "nothing to revert" err &&
+	test_repo_unchanged tomb before
 '
 
 test_expect_success 'reverting the root commit is refused (exit 1)' '
 	repo_snapshot repo before &&
 	root=$(git -C repo rev-list --max-parents=0 HEAD) &&
-	for rev in $root main~4 "HEAD~4"; do
+	depth=$(($(git -C repo rev-list --count HEAD) - 1)) &&
+	for rev in $root main~$depth "HEAD~$depth"; do
 		test_must_fail --code=1 xmap -C repo revert $rev >out 2>err &&
 		test_must_be_empty out &&
 		test_line_count = 1 err &&
 		grep "^error: cannot revert the root commit" err || return 1
 	done &&
 	test_repo_unchanged repo before
-'
-
-test_expect_success 'revert of a patch of tombstone lines takes its tombstones away' '
-	xmap init tomb >/dev/null &&
-	make_nodes 1 >one.jsonl &&
-	xmap -C tomb record --nodes "$TRASH/one.jsonl" >/dev/null &&
-	xmap -C tomb state >before-tombs &&
-	printf "{\"tombstone\":\"%s\"}\n{\"tombstone\":\"%s\",\"superseded_by\":\"%s\",\"translation\":[1,0,0]}\n" \
-		"$U4" "$U5" "$U1" >tombs.jsonl &&
-	xmap -C tomb record --nodes "$TRASH/tombs.jsonl" >/dev/null &&
-	xmap -C tomb stats >stats &&
-	grep "^tombstones 2$" stats &&
-	xmap -C tomb revert HEAD >/dev/null &&
-	xmap -C tomb state >actual &&
-	test_cmp before-tombs actual &&
-	check_repo tomb
 '
 
 test_done

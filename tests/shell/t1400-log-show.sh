@@ -10,12 +10,14 @@ git_date() { # REPO REV
 	git -C "$1" log -1 --format=%cd --date=default "$2"
 }
 
-test_expect_success 'setup: a record, a delete and a revert with pinned dates' '
+test_expect_success 'setup: a record, a delete and a record by another robot, with pinned dates' '
 	xmap init --agent robot-1 repo >/dev/null &&
 	make_nodes 2 --edges >two.jsonl &&
 	xmap -C repo record -m "first survey" --nodes "$TRASH/two.jsonl" >/dev/null &&
 	GIT_COMMITTER_DATE="@1700086400 +0200" xmap -C repo delete "$U1" >/dev/null &&
-	GIT_COMMITTER_DATE="@1700172800 -0530" xmap -C repo revert --agent robot-2 HEAD >/dev/null &&
+	make_nodes 1 --start=5 >five.jsonl &&
+	GIT_COMMITTER_DATE="@1700172800 -0530" xmap -C repo record --agent robot-2 \
+		-m "$(printf "second survey\n\nlights off\nrobot parked")" --nodes "$TRASH/five.jsonl" >/dev/null &&
 	C0=$(git -C repo rev-parse HEAD~3) &&
 	C1=$(git -C repo rev-parse HEAD~2) &&
 	C2=$(git -C repo rev-parse HEAD~1) &&
@@ -31,9 +33,10 @@ test_expect_success 'log prints every patch, newest first, in the default format
 	Agent:  robot-2
 	Date:   $(git_date repo $C3)
 
-	    Revert "delete 1 node"
+	    second survey
 
-	    This reverts commit $C2.
+	    lights off
+	    robot parked
 
 	    1 inserted, 0 deleted
 
@@ -72,7 +75,7 @@ test_expect_success 'log dates are what the environment pinned, with their offse
 test_expect_success 'log --oneline' '
 	xmap -C repo log --oneline >actual &&
 	cat >expect <<-EOF &&
-	$(git -C repo rev-parse --short=12 $C3) Revert "delete 1 node"
+	$(git -C repo rev-parse --short=12 $C3) second survey
 	$(git -C repo rev-parse --short=12 $C2) delete 1 node
 	$(git -C repo rev-parse --short=12 $C1) first survey
 	$(git -C repo rev-parse --short=12 $C0) init
@@ -92,7 +95,7 @@ test_expect_success 'log -n N and --max-count N limit the output' '
 	test_cmp expect actual &&
 	xmap -C repo log -n 1 >actual &&
 	xmap -C repo log >full &&
-	head -n 9 full >expect &&
+	head -n 10 full >expect &&
 	test_cmp expect actual &&
 	xmap -C repo log -n 0 >actual &&
 	test_must_be_empty actual
@@ -139,6 +142,12 @@ test_expect_success 'log --json -n 1' '
 	xmap -C repo log --json -n 1 >out &&
 	test "$(json_get out "len(j)")" = 1 &&
 	test "$(json_get out "j[0][\"commit\"]")" = $C3
+'
+
+test_expect_success 'log --json wins over --oneline' '
+	xmap -C repo log --json >expect &&
+	xmap -C repo log --oneline --json >actual &&
+	test_cmp expect actual
 '
 
 test_expect_success 'show REV prints the log entry then the node diff' '
@@ -295,7 +304,7 @@ test_expect_success 'stats prints the counts of the summary' '
 	state $(git -C repo rev-parse HEAD^{tree})
 	nodes 2
 	edges 1
-	tombstones 2
+	tombstones 3
 	bytes $bytes
 	EOF
 	test_cmp expect actual

@@ -96,6 +96,12 @@ test_expect_success 'diff --json' '
 	EOF
 '
 
+test_expect_success 'diff --json wins over --stat' '
+	xmap -C repo diff --json HEAD~1 HEAD >expect &&
+	xmap -C repo diff --stat --json HEAD~1 HEAD >actual &&
+	test_cmp expect actual
+'
+
 test_expect_success 'diff agrees with git about which node blobs changed' '
 	git -C repo diff --name-status HEAD~1 HEAD -- nodes >changes &&
 	sed -n "s|^A	nodes/.*/||p" changes | sort >git-added &&

@@ -100,6 +100,20 @@ test_expect_success 'supersession records round-trip' '
 	roundtrip repo
 '
 
+test_expect_success 'a supersession whose survivor was deleted later round-trips' '
+	xmap init gone >/dev/null &&
+	printf "{\"id\":\"%s\"}\n{\"tombstone\":\"%s\",\"superseded_by\":\"%s\"}\n{\"id\":\"%s\",\"edges\":[{\"to\":\"%s\"}]}\n" \
+		"$U2" "$U1" "$U2" "$U3" "$U1" >gone.jsonl &&
+	xmap -C gone record --nodes "$TRASH/gone.jsonl" >/dev/null &&
+	xmap -C gone delete "$U2" >/dev/null &&
+	roundtrip gone &&
+	printf "{\"id\":\"%s\"}\n{\"tombstone\":\"%s\",\"superseded_by\":\"%s\"}\n" \
+		"$U4" "$U9" "$U4" >gone2.jsonl &&
+	xmap -C gone record --nodes "$TRASH/gone2.jsonl" >/dev/null &&
+	xmap -C gone delete "$U4" >/dev/null &&
+	roundtrip gone
+'
+
 test_expect_success 'every field, odd numbers and text round-trip' '
 	xmap init rich >/dev/null &&
 	cat >rich.jsonl <<-EOF &&

@@ -21,7 +21,8 @@ build_tree() {
 			sed -n "s|^\([0-9]* [0-9a-f]*\) $dir/|\1 |p" "$list" >"$list.$dir" &&
 				printf "040000 tree %s\t%s\n" "$(build_tree "$repo" "$list.$dir")" "$dir" || return 1
 		done
-	} | git -C "$repo" mktree
+	} >"$list.mktree" &&
+		git -C "$repo" mktree <"$list.mktree"
 }
 
 # bad_state LIST: a commit of the tree LIST on top of HEAD, at refs/heads/bad (HEAD stays).
@@ -33,7 +34,14 @@ bad_state() {
 
 # the "MODE OID PATH" lines of a revision's state
 state_list() { # REPO REV
-	git -C "$1" ls-tree -r "$2" | sed "s/ blob \([0-9a-f]*\)	/ \1 /"
+	git -C "$1" ls-tree -r "$2" >"$TRASH/ls-tree.out" &&
+		sed "s/ blob \([0-9a-f]*\)	/ \1 /" "$TRASH/ls-tree.out"
+}
+
+# copy_blob FROM OBJECT TO: writes the blob OBJECT of repository FROM into TO, prints its oid
+copy_blob() {
+	git -C "$1" cat-file blob "$2" >"$TRASH/blob.copy" &&
+		git -C "$3" hash-object -w "$TRASH/blob.copy"
 }
 
 # fsck_finds ID OBJECT: fsck of refs/heads/bad exits 1 and reports ID for OBJECT.
@@ -50,7 +58,8 @@ fsck_finds() {
 
 # blob_path REPO REV UUID KIND: where REV keeps UUID under nodes/ or tombstones/
 blob_path() {
-	git -C "$1" ls-tree -r --name-only "$2" "$4" | grep "/$3\$"
+	git -C "$1" ls-tree -r --name-only "$2" "$4" >"$TRASH/paths.out" &&
+		grep "/$3\$" "$TRASH/paths.out"
 }
 
 test_expect_success 'fsck of an empty repository is clean: components 0' '
@@ -104,12 +113,14 @@ test_expect_success 'components join through an edge and split when it goes' '
 	xmap -C repo fsck >out &&
 	echo "components 2" >expect &&
 	test_cmp expect out &&
-	xmap -C repo revert HEAD >/dev/null &&
-	xmap -C repo revert HEAD~2 >/dev/null &&
+	xmap -C repo delete "$U9" >/dev/null &&
+	xmap -C repo fsck >out &&
+	echo "components 3" >expect &&
+	test_cmp expect out &&
+	xmap -C repo delete $(for i in 1 2 3 4; do uuid $i a0000000 && echo; done) >/dev/null &&
 	xmap -C repo fsck >out &&
 	echo "components 2" >expect &&
-	test_cmp expect out &&
-	test "$(xmap -C repo state)" = "$(xmap -C repo state HEAD~4)"
+	test_cmp expect out
 '
 
 test_expect_success 'a map with tombstones and edges into deleted nodes is clean' '
@@ -176,11 +187,13 @@ test_expect_success 'a stray entry at the root: bad-path' '
 '
 
 test_expect_success 'a non-fan-out directory or a non-canonical name: bad-path' '
-	upper=$(echo "$U3" | tr a-f A-F) &&
 	dir3=${P3%/*} &&
-	sed "s|$P3\$|$dir3/$upper|" base.list >list &&
-	bad_state list &&
-	fsck_finds bad-path "$dir3/$upper" &&
+	for name in "{$U3}" "${U3%-*}" "$U3.node" "${U3%?}A"; do
+		sed "s|$P3\$|$dir3/$name|" base.list >list &&
+		bad_state list &&
+		fsck_finds bad-path "$dir3/$name" &&
+		grep "^bad-path $dir3/$name: not a canonical UUID$" out || return 1
+	done &&
 	sed "s|$P3\$|nodes/zz/${P3#nodes/*/}|" base.list >list &&
 	bad_state list &&
 	fsck_finds bad-path "nodes/zz"
@@ -217,7 +230,7 @@ test_expect_success 'setup: a second repository to make real blobs in' '
 
 test_expect_success 'a node both live and tombstoned: live-and-tombstoned' '
 	tpath=$(blob_path donor HEAD $U1 tombstones) &&
-	tomb=$(git -C donor cat-file blob HEAD:$tpath | git -C repo hash-object -w --stdin) &&
+	tomb=$(copy_blob donor HEAD:$tpath repo) &&
 	test "$tomb" = "$(git -C donor rev-parse HEAD:$tpath)" &&
 	{ cat base.list && echo "100644 $tomb $tpath"; } >list &&
 	bad_state list &&
@@ -227,7 +240,7 @@ test_expect_success 'a node both live and tombstoned: live-and-tombstoned' '
 test_expect_success 'an edge to an unknown id: dangling-edge' '
 	npath=$(blob_path donor HEAD $U3 nodes) &&
 	test "$npath" = "$P3" &&
-	node=$(git -C donor cat-file blob HEAD:$npath | git -C repo hash-object -w --stdin) &&
+	node=$(copy_blob donor HEAD:$npath repo) &&
 	sed "s|^100644 $O3 |100644 $node |" base.list >list &&
 	bad_state list &&
 	fsck_finds dangling-edge "$P3" &&
@@ -259,8 +272,8 @@ test_expect_success 'a supersession cycle: supersession-cycle' '
 	xmap -C cyc2 record --nodes "$TRASH/c2.jsonl" >/dev/null &&
 	p20=$(blob_path cyc1 HEAD $U20 tombstones) &&
 	p21=$(blob_path cyc2 HEAD $U21 tombstones) &&
-	t20=$(git -C cyc1 cat-file blob HEAD:$p20 | git -C repo hash-object -w --stdin) &&
-	t21=$(git -C cyc2 cat-file blob HEAD:$p21 | git -C repo hash-object -w --stdin) &&
+	t20=$(copy_blob cyc1 HEAD:$p20 repo) &&
+	t21=$(copy_blob cyc2 HEAD:$p21 repo) &&
 	{ cat base.list && echo "100644 $t20 $p20" && echo "100644 $t21 $p21"; } >list &&
 	bad_state list &&
 	fsck_finds supersession-cycle "$p20" &&

@@ -21,16 +21,23 @@
 #   XMAP             the xmap binary (set by ctest; default $XMAP_SOURCE_DIR/build/xmap)
 #   XMAP_SOURCE_DIR  the source tree (default: two levels above this file)
 #   TMPDIR           where the trash directory is made (default /tmp)
-# Options (after the script name): -v/--verbose shows the output of every test, -i/--immediate
-# stops at the first failure.
+# Options (after the script name): -v/--verbose shows the output of every test, -x traces the
+# bodies (and implies -v), -i/--immediate stops at the first failure, -h/--help prints the
+# script's description.
 
 # --- options -----------------------------------------------------------------------------
 verbose=
 immediate=
+trace=
 for arg in "$@"; do
 	case $arg in
 	-v | --verbose) verbose=t ;;
+	-x) trace=t verbose=t ;;
 	-i | --immediate) immediate=t ;;
+	-h | --help)
+		printf '%s\n' "${test_description:-(no description)}"
+		exit 0
+		;;
 	*)
 		echo "error: unknown test option '$arg'" >&2
 		exit 1
@@ -134,8 +141,17 @@ trap test_at_exit_ EXIT
 
 # Runs a body in a function of its own, so that a body may "return 1" (from a loop, as git's
 # tests do) without leaving test_expect_success.
-test_eval_() {
+test_eval_inner_() {
 	eval "$1"
+}
+test_eval_() {
+	if test -n "$trace"; then
+		set -x
+		test_eval_inner_ "$1"
+		{ test_eval_rc_=$?; set +x; } 2>/dev/null
+		return $test_eval_rc_
+	fi
+	test_eval_inner_ "$1"
 }
 
 # test_expect_success 'DESCRIPTION' 'BODY': runs BODY with eval in this shell; a non-zero
@@ -148,7 +164,7 @@ test_expect_success() {
 	test_count=$((test_count + 1))
 	if test -n "$verbose"; then
 		say "# running $test_count: $1"
-		test_eval_ "$2"
+		test_eval_ "$2" </dev/null
 	else
 		test_eval_ "$2" >"$test_out" 2>&1 </dev/null
 	fi
