@@ -13,8 +13,7 @@ struct InitArgs {
 };
 
 int run_init(Context& ctx, const InitArgs& a) {
-  std::filesystem::path path = a.dir;
-  if (path.is_relative()) path = std::filesystem::path(ctx.dir) / path;
+  std::filesystem::path path = std::filesystem::absolute(a.dir).lexically_normal();
   InitOptions opts;
   opts.format.fanout = a.fanout;
   opts.agent = a.agent;

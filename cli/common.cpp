@@ -22,7 +22,7 @@ int report(Context& ctx, const Status& status) {
   }
 }
 
-Result<Repository> open_repository(Context& ctx) { return Repository::open(ctx.dir); }
+Result<Repository> open_repository(Context&) { return Repository::open("."); }
 
 std::string resolve_agent(const Repository& repo, const std::string& flag) {
   if (!flag.empty()) return flag;
@@ -45,7 +45,7 @@ Result<std::pair<int64_t, int>> commit_time(Context& ctx) {
     if (ok) {
       auto num = s.substr(1, sp == std::string_view::npos ? s.npos : sp - 1);
       auto [p, ec] = std::from_chars(num.data(), num.data() + num.size(), secs);
-      ok = ec == std::errc() && p == num.data() + num.size();
+      ok = ec == std::errc() && p == num.data() + num.size() && secs >= 0;
     }
     if (ok && sp != std::string_view::npos) {
       auto z = s.substr(sp + 1);
@@ -57,7 +57,7 @@ Result<std::pair<int64_t, int>> commit_time(Context& ctx) {
       }
       off = (hhmm / 100 * 60 + hhmm % 100) * (z[0] == '-' ? -1 : 1);
     }
-    if (!ok) return Error(Code::invalid, "{} must look like '@SECONDS +HHMM', not '{}'", var, v);
+    if (!ok) return Error(Code::invalid, "{} must look like '@SECONDS +HHMM' (SECONDS >= 0), not '{}'", var, v);
     return std::pair<int64_t, int>(secs, off);
   }
   std::time_t now = std::time(nullptr);

@@ -29,7 +29,6 @@ inline constexpr int kExitFatal = 128;
 inline constexpr int kExitUsage = 129;
 
 struct Context {
-  std::string dir = ".";  // -C
   int exit_code = 0;
   std::ostream* out = &std::cout;
   std::ostream* err = &std::cerr;
@@ -70,6 +69,7 @@ void setup_stats(CLI::App&, Context&);
 void setup_diff(CLI::App&, Context&);
 void setup_export(CLI::App&, Context&);
 void setup_fsck(CLI::App&, Context&);
+void setup_merge(CLI::App&, Context&);
 
 // Resolves REV (default HEAD) to a commit.
 Result<Oid> resolve_rev(const Repository& repo, const std::string& rev);

@@ -1,5 +1,9 @@
 // xmap: a Git-like tool that versions robot experience maps. main only builds the command
 // table, parses, and returns the command's exit code.
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
 #include <exception>
 
 #include "common.h"
@@ -9,7 +13,7 @@ namespace {
 constexpr xmap::cli::Setup kCommands[] = {
     xmap::cli::setup_init,  xmap::cli::setup_record, xmap::cli::setup_delete, xmap::cli::setup_revert,
     xmap::cli::setup_log,   xmap::cli::setup_show,   xmap::cli::setup_state,  xmap::cli::setup_stats,
-    xmap::cli::setup_diff,  xmap::cli::setup_export, xmap::cli::setup_fsck,
+    xmap::cli::setup_diff,  xmap::cli::setup_export, xmap::cli::setup_fsck,   xmap::cli::setup_merge,
 };
 
 }  // namespace
@@ -20,9 +24,26 @@ int main(int argc, char** argv) {
   CLI::App app{"xmap: version robot experience maps in git repositories", "xmap"};
   app.require_subcommand(1);
   app.option_defaults()->always_capture_default(false);
-  app.add_option("-C", ctx.dir, "Run as if xmap was started in PATH")->type_name("PATH");
+  // As git's -C: change directory at once, so that every relative path (repository, --nodes,
+  // -o) is taken from PATH; repeated -C options compose.
+  std::string chdir_error;
+  app.add_option_function<std::vector<std::string>>(
+         "-C",
+         [&](const std::vector<std::string>& dirs) {
+           for (const std::string& d : dirs)
+             if (chdir_error.empty() && ::chdir(d.c_str()) != 0)
+               chdir_error = fmt::format("cannot change to '{}': {}", d, std::strerror(errno));
+         },
+         "Run as if xmap was started in PATH")
+      ->type_name("PATH")
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll)
+      ->trigger_on_parse();
   app.set_version_flag("--version", std::string("xmap ") + XMAP_VERSION);
   for (Setup setup : kCommands) setup(app, ctx);
+  // A failed -C must stop the command before it runs anywhere else.
+  app.parse_complete_callback([&] {
+    if (!chdir_error.empty()) throw CLI::RuntimeError(chdir_error, kExitFatal);
+  });
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -31,6 +52,9 @@ int main(int argc, char** argv) {
     return app.exit(e);
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
+  } catch (const CLI::RuntimeError& e) {
+    std::cerr << "fatal: " << e.what() << "\n";
+    return e.get_exit_code();
   } catch (const CLI::ParseError& e) {
     app.exit(e);
     return kExitUsage;

@@ -3,7 +3,7 @@ test_description='every command answers -h and --help with usage on stdout and e
 has a man page whose SYNOPSIS names it'
 . "$(dirname "$0")/test-lib.sh"
 
-commands="init record delete revert log show state stats diff export fsck"
+commands="init record delete revert log show state stats diff export fsck merge"
 
 test_expect_success 'the command list matches doc/commands.md' '
 	sed -n "s/^- \`xmap \([a-z]*\).*/\1/p" "$XMAP_SOURCE_DIR/doc/commands.md" >doc-commands &&

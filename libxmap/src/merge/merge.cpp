@@ -71,6 +71,8 @@ Result<Oid> union_states(Repository& repo, WriteBatch& batch, const Oid& base, c
 }
 
 Result<MergeResult> merge_into_head(Repository& repo, const Oid& theirs, const MergeOptions& options) {
+  if (options.policy != MergePolicy::union_)
+    return Error(Code::invalid, "merge policy '{}' is not available yet", merge_policy_name(options.policy));
   MergeResult result;
   XMAP_ASSIGN(Oid ours, repo.head());
   XMAP_ASSIGN(bool in_ours, repo.is_ancestor(theirs, ours));
@@ -87,8 +89,6 @@ Result<MergeResult> merge_into_head(Repository& repo, const Oid& theirs, const M
                  options.theirs_name.empty() ? theirs.short_hex() : options.theirs_name);
   XMAP_ASSIGN(CommitInfo base_commit, repo.read_commit(*base));
   XMAP_TRY(check_same_format(repo, our_commit.tree, their_commit.tree));
-  if (options.policy != MergePolicy::union_)
-    return Error(Code::invalid, "merge policy '{}' is not available yet", merge_policy_name(options.policy));
   if (*base == ours) {
     // Fast-forward: their history contains ours, so their state is the union.
     XMAP_TRY(repo.update_head(ours, theirs, "xmap: fast-forward"));

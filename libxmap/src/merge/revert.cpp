@@ -24,10 +24,9 @@ Result<PatchResult> revert_patch(Repository& repo, const Oid& commit, const Patc
   if (patch.deletes.empty())
     return Error(Code::invalid, "no node that commit {} inserted is still live; nothing to revert", commit.short_hex());
   PatchOptions o = options;
-  if (o.subject.empty()) {
-    std::string old = target.message.substr(0, target.message.find('\n'));
-    o.subject = fmt::format("Revert \"{}\"\n\nThis reverts commit {}.", old, commit.hex());
-  }
+  std::string subject = o.subject;
+  if (subject.empty()) subject = fmt::format("Revert \"{}\"", target.message.substr(0, target.message.find('\n')));
+  o.subject = fmt::format("{}\n\nThis reverts commit {}.", subject, commit.hex());
   return record_patch(repo, patch, commit.short_hex(), o);
 }
 
