@@ -11,7 +11,13 @@ add_library(xmap_cli STATIC
   cmd_diff.cpp
   cmd_export.cpp
   cmd_fsck.cpp
-  cmd_merge.cpp)
+  cmd_merge.cpp
+  cmd_remote.cpp
+  cmd_fetch.cpp
+  cmd_pull.cpp
+  cmd_push.cpp
+  cmd_clone.cpp
+  transfer.cpp)
 target_include_directories(xmap_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(xmap_cli PUBLIC XMAP_VERSION="${PROJECT_VERSION}")
 target_link_libraries(xmap_cli PUBLIC xmap CLI11::CLI11 nlohmann_json::nlohmann_json

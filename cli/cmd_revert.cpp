@@ -25,7 +25,7 @@ int run_revert(Context& ctx, const RevertArgs& a) {
 
 void setup_revert(CLI::App& app, Context& ctx) {
   auto a = std::make_shared<RevertArgs>();
-  CLI::App* cmd = app.add_subcommand("revert", "Record the inverse of a patch");
+  CLI::App* cmd = app.add_subcommand("revert", "Delete the nodes a patch inserted, in a new patch");
   cmd->add_option("REV", a->rev, "The patch to invert")->required();
   cmd->add_option("-m,--message", a->message, "Subject of the new patch");
   cmd->add_option("--agent", a->agent, "Recording agent");

@@ -2,6 +2,7 @@
 
 #include <charconv>
 #include <ctime>
+#include <filesystem>
 
 #include "xmap/model/codec.h"
 
@@ -22,7 +23,11 @@ int report(Context& ctx, const Status& status) {
   }
 }
 
-Result<Repository> open_repository(Context&) { return Repository::open("."); }
+Result<Repository> open_repository(Context&) {
+  std::error_code ec;
+  std::string here = std::filesystem::current_path(ec).string();
+  return Repository::open(ec ? "." : here);
+}
 
 std::string resolve_agent(const Repository& repo, const std::string& flag) {
   if (!flag.empty()) return flag;

@@ -70,6 +70,11 @@ void setup_diff(CLI::App&, Context&);
 void setup_export(CLI::App&, Context&);
 void setup_fsck(CLI::App&, Context&);
 void setup_merge(CLI::App&, Context&);
+void setup_remote(CLI::App&, Context&);
+void setup_fetch(CLI::App&, Context&);
+void setup_pull(CLI::App&, Context&);
+void setup_push(CLI::App&, Context&);
+void setup_clone(CLI::App&, Context&);
 
 // Resolves REV (default HEAD) to a commit.
 Result<Oid> resolve_rev(const Repository& repo, const std::string& rev);

@@ -23,7 +23,8 @@ add_library(xmap_storage STATIC
   src/storage/pack_writer.cpp
   src/storage/tree_writer.cpp
   src/storage/repository.cpp
-  src/storage/patch.cpp)
+  src/storage/patch.cpp
+  src/storage/remote.cpp)
 target_link_libraries(xmap_storage PUBLIC xmap_model
   PRIVATE xmap_warnings PkgConfig::LIBGIT2 ZLIB::ZLIB)
 
@@ -31,7 +32,9 @@ add_library(xmap_merge STATIC
   src/merge/diff.cpp
   src/merge/fsck.cpp
   src/merge/revert.cpp
-  src/merge/merge.cpp)
+  src/merge/merge.cpp
+  src/merge/verify.cpp
+  src/merge/fetch.cpp)
 target_link_libraries(xmap_merge PUBLIC xmap_storage PRIVATE xmap_warnings)
 
 # The whole library, for the CLI and tests.

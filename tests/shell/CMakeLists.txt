@@ -12,6 +12,7 @@ set(XMAP_SHELL_TESTS
   t1700-fsck
   t1800-git-compat
   t2000-merge
+  t2100-transport
 )
 foreach(t ${XMAP_SHELL_TESTS})
   add_test(NAME shell/${t} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${t}.sh)

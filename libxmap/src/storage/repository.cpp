@@ -267,6 +267,17 @@ Result<std::string> Repository::read_blob(const Oid& id) const {
   return std::string(static_cast<const char*>(git_blob_rawcontent(raw)), size_t(git_blob_rawsize(raw)));
 }
 
+Result<size_t> Repository::object_size(const Oid& id) const {
+  git_odb* raw = nullptr;
+  XMAP_GIT(git_repository_odb(&raw, impl_->repo.get()), "unable to open the object database");
+  git::OdbPtr odb(raw);
+  size_t size = 0;
+  git_object_t type;
+  git_oid g = git::to_git(id);
+  XMAP_GIT(git_odb_read_header(&size, &type, raw, &g), fmt::format("unable to read object {}", id.hex()));
+  return size;
+}
+
 Result<Node> Repository::read_node(const Oid& id) const {
   XMAP_ASSIGN(std::string data, read_blob(id));
   auto n = decode_node(std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size()));

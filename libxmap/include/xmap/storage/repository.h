@@ -138,6 +138,8 @@ class Repository {
   // The blob of a node or tombstone in a state, nullopt when absent.
   Result<std::optional<Oid>> entry(const Oid& state, EntryKind kind, const Uuid& id) const;
   Result<std::string> read_blob(const Oid& blob) const;
+  // The size of an object from its header, without reading it.
+  Result<size_t> object_size(const Oid& id) const;
   Result<Node> read_node(const Oid& blob) const;
   Result<Tombstone> read_tombstone(const Oid& blob) const;
 

@@ -1,0 +1,61 @@
+// xmap pull: fetch from a peer, then merge its HEAD branch.
+#include "transfer.h"
+#include "xmap/merge/merge.h"
+
+namespace xmap::cli {
+
+nlohmann::json merge_json(const MergeResult& r);
+void print_merge(Context& ctx, const MergeResult& r, bool json);
+Result<MergePolicy> parse_policy(const std::string& s);
+
+namespace {
+
+struct PullArgs {
+  std::string remote;
+  std::string policy = "union";
+  std::string agent;
+  bool quiet = false, json = false;
+};
+
+int run_pull(Context& ctx, const PullArgs& a) {
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(MergePolicy policy, parse_policy(a.policy));
+  MergeOptions o;
+  o.policy = policy;
+  XMAP_ASSIGN_OR_REPORT(o.commit, patch_options(ctx, repo, a.agent, ""));
+  XMAP_ASSIGN_OR_REPORT(std::string url, remote_url(repo.git_dir(), a.remote));
+  XMAP_ASSIGN_OR_REPORT(FetchReport f,
+                        fetch_verified(repo.git_dir(), repo.format(), url, a.remote, transfer_options(ctx, a.quiet)));
+  Oid theirs;
+  for (const auto& [b, id] : f.branches)
+    if (b == f.head_branch) theirs = id;
+  o.theirs_name = a.remote + "/" + f.head_branch;
+  // Reopen: the fetched objects arrived in packs this handle has not seen.
+  XMAP_ASSIGN_OR_REPORT(Repository fresh, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(MergeResult m, merge_into_head(fresh, theirs, o));
+  if (a.json) {
+    auto j = merge_json(m);
+    j["fetch"] = fetch_json(f);
+    *ctx.out << j.dump() << "\n";
+  } else {
+    if (!a.quiet) print_fetch(ctx, a.remote, f);
+    print_merge(ctx, m, false);
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+void setup_pull(CLI::App& app, Context& ctx) {
+  auto a = std::make_shared<PullArgs>();
+  CLI::App* cmd = app.add_subcommand("pull", "Fetch from a peer and merge its map");
+  cmd->add_option("REMOTE", a->remote, "A configured peer, a path or a URL")->required();
+  cmd->add_option("--policy", a->policy, "union (default; match arrives with the localiser)")
+      ->check(CLI::IsMember({"union", "match"}));
+  cmd->add_option("--agent", a->agent, "Agent recorded on the merge commit");
+  cmd->add_flag("-q,--quiet", a->quiet, "No progress or summary");
+  cmd->add_flag("--json", a->json, "Report the fetch and the merge as JSON");
+  cmd->callback([a, &ctx] { ctx.exit_code = run_pull(ctx, *a); });
+}
+
+}  // namespace xmap::cli

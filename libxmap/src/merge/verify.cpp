@@ -1,0 +1,175 @@
+#include "xmap/merge/verify.h"
+
+#include <algorithm>
+
+#include "xmap/model/codec.h"
+#include "xmap/storage/patch.h"
+
+namespace xmap {
+namespace {
+
+constexpr uint32_t kBlob = 0100644, kTree = 040000;
+
+bool is_fanout_dir(std::string_view name) {
+  return name.size() == 2 && std::all_of(name.begin(), name.end(), [](char c) {
+           return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f');
+         });
+}
+
+// git's tree order: names compared as if directories ended in '/'.
+bool git_before(const Repository::TreeItem& a, const Repository::TreeItem& b) {
+  std::string x = a.name + (a.mode == kTree ? "/" : ""), y = b.name + (b.mode == kTree ? "/" : "");
+  return x < y;
+}
+
+struct NewEntry {
+  EntryKind kind;
+  Uuid id;
+  std::string path;
+  Oid blob;
+};
+
+class Verifier {
+ public:
+  Verifier(const Repository& view, const Oid& commit, const std::function<bool(const Oid&)>& trusted,
+           std::unordered_set<std::string>& verified, const VerifyLimits& limits)
+      : view_(view), commit_(commit), trusted_(trusted), verified_(verified), limits_(limits) {}
+
+  Status fail(const std::string& path, const Oid& object, const std::string& why) const {
+    return Error(Code::invalid, "refusing commit {}: '{}' ({}): {}", commit_.short_hex(), path, object.short_hex(), why);
+  }
+
+  bool skip(const Oid& id) const { return trusted_(id) || verified_.count(id.hex()); }
+
+  Status tree(const Oid& id, int depth, EntryKind kind, const std::string& where) {
+    if (skip(id)) return Status::Ok();
+    XMAP_ASSIGN(auto entries, view_.list_tree(id));
+    if (entries.empty()) return fail(where, id, "empty directory");
+    if (entries.size() > limits_.max_tree_entries) return fail(where, id, "too many entries");
+    for (size_t i = 0; i < entries.size(); ++i) {
+      const auto& e = entries[i];
+      std::string path = where + e.name;
+      if (i && !git_before(entries[i - 1], e)) return fail(path, id, "tree entries are unsorted or duplicated");
+      if (depth > 0) {
+        if (!is_fanout_dir(e.name)) return fail(path, e.id, "not a fan-out directory");
+        if (e.mode != kTree) return fail(path, e.id, fmt::format("mode {:o}, want a directory", e.mode));
+        XMAP_TRY(tree(e.id, depth - 1, kind, path + "/"));
+        continue;
+      }
+      auto uuid = Uuid::parse(e.name);
+      if (!uuid || uuid->to_string() != e.name) return fail(path, e.id, "not a canonical UUID");
+      if (e.mode != kBlob) return fail(path, e.id, fmt::format("mode {:o}, want 100644", e.mode));
+      if (entry_path(view_.format(), kind, *uuid) != path)
+        return fail(path, e.id, fmt::format("belongs at '{}'", entry_path(view_.format(), kind, *uuid)));
+      if (!skip(e.id)) fresh_.push_back({kind, *uuid, path, e.id});
+    }
+    verified_.insert(id.hex());
+    return Status::Ok();
+  }
+
+  Status blobs(const Oid& state) {
+    for (const NewEntry& n : fresh_) {
+      XMAP_ASSIGN(size_t size, view_.object_size(n.blob));
+      if (size > limits_.max_blob) return fail(n.path, n.blob, fmt::format("{} bytes, over the limit of {}", size, limits_.max_blob));
+      XMAP_ASSIGN(std::string data, view_.read_blob(n.blob));
+      std::span bytes(reinterpret_cast<const uint8_t*>(data.data()), data.size());
+      std::vector<Uuid> targets;
+      EntryKind other = n.kind == EntryKind::node ? EntryKind::tombstone : EntryKind::node;
+      if (n.kind == EntryKind::node) {
+        auto node = decode_node(bytes);
+        if (!node.ok()) return fail(n.path, n.blob, node.status().message());
+        if (node->id != n.id) return fail(n.path, n.blob, fmt::format("the blob holds node {}", node->id.to_string()));
+        for (const Edge& e : node->edges) targets.push_back(e.to);
+      } else {
+        auto t = decode_tombstone(bytes);
+        if (!t.ok()) return fail(n.path, n.blob, t.status().message());
+        if (t->id != n.id) return fail(n.path, n.blob, fmt::format("the tombstone is for {}", t->id.to_string()));
+        if (t->superseded) targets.push_back(t->superseded->by);
+      }
+      XMAP_ASSIGN(auto twin, view_.entry(state, other, n.id));
+      if (twin) return fail(n.path, n.blob, "the node is both live and tombstoned");
+      for (const Uuid& to : targets) {
+        XMAP_ASSIGN(auto live, view_.entry(state, EntryKind::node, to));
+        if (live) continue;
+        XMAP_ASSIGN(auto tomb, view_.entry(state, EntryKind::tombstone, to));
+        if (!tomb) return fail(n.path, n.blob, fmt::format("refers to {}, which the state does not hold", to.to_string()));
+      }
+      verified_.insert(n.blob.hex());
+    }
+    return Status::Ok();
+  }
+
+ private:
+  const Repository& view_;
+  Oid commit_;
+  const std::function<bool(const Oid&)>& trusted_;
+  std::unordered_set<std::string>& verified_;
+  const VerifyLimits& limits_;
+  std::vector<NewEntry> fresh_;
+};
+
+}  // namespace
+
+Status verify_commit(const Repository& view, const Oid& commit, const Format& ours,
+                     const std::function<bool(const Oid&)>& trusted, std::unordered_set<std::string>& verified,
+                     const VerifyLimits& limits) {
+  XMAP_ASSIGN(CommitInfo info, view.read_commit(commit));
+  Verifier v(view, commit, trusted, verified, limits);
+  const Oid& state = info.tree;
+  XMAP_ASSIGN(auto root, view.list_tree(state));
+  std::optional<Oid> format_blob, summary_blob, nodes, tombs;
+  for (size_t i = 0; i < root.size(); ++i) {
+    const auto& e = root[i];
+    if (i && !git_before(root[i - 1], e)) return v.fail(e.name, state, "tree entries are unsorted or duplicated");
+    auto want = [&](uint32_t mode, std::optional<Oid>& slot) -> Status {
+      if (e.mode != mode) return v.fail(e.name, e.id, fmt::format("mode {:o}", e.mode));
+      slot = e.id;
+      return Status::Ok();
+    };
+    if (e.name == "format") XMAP_TRY(want(kBlob, format_blob));
+    else if (e.name == "summary") XMAP_TRY(want(kBlob, summary_blob));
+    else if (e.name == "nodes") XMAP_TRY(want(kTree, nodes));
+    else if (e.name == "tombstones") XMAP_TRY(want(kTree, tombs));
+    else return v.fail(e.name, e.id, "not part of an xmap state");
+  }
+  if (!format_blob || !summary_blob) return v.fail("", state, "the state has no format or summary");
+  XMAP_ASSIGN(size_t fsize, view.object_size(*format_blob));
+  if (fsize > 4096) return v.fail("format", *format_blob, "oversized format file");
+  XMAP_ASSIGN(std::string format_text, view.read_blob(*format_blob));
+  if (format_text != ours.serialize()) return v.fail("format", *format_blob, "another format than this repository's");
+  if (nodes) XMAP_TRY(v.tree(*nodes, ours.fanout, EntryKind::node, "nodes/"));
+  if (tombs) XMAP_TRY(v.tree(*tombs, ours.fanout, EntryKind::tombstone, "tombstones/"));
+  XMAP_TRY(v.blobs(state));
+
+  // The summary adds up: the first parent's (or nothing), plus what changed.
+  XMAP_ASSIGN(size_t ssize, view.object_size(*summary_blob));
+  if (ssize > 4096) return v.fail("summary", *summary_blob, "oversized summary");
+  XMAP_ASSIGN(std::string stext, view.read_blob(*summary_blob));
+  auto stored = Summary::parse(stext);
+  if (!stored.ok()) return v.fail("summary", *summary_blob, stored.status().message());
+  Summary expect;
+  std::vector<RawChange> changes;
+  if (!info.parents.empty()) {
+    XMAP_ASSIGN(CommitInfo parent, view.read_commit(info.parents[0]));
+    XMAP_ASSIGN(expect, view.summary(parent.tree));
+    XMAP_TRY(view.diff_states(parent.tree, state, changes));
+  } else {
+    XMAP_TRY(view.for_each(state, EntryKind::node, [&](const Uuid& id, const Oid& b) {
+      changes.push_back({EntryKind::node, id, std::nullopt, b});
+      return Status::Ok();
+    }));
+    XMAP_TRY(view.for_each(state, EntryKind::tombstone, [&](const Uuid& id, const Oid& b) {
+      changes.push_back({EntryKind::tombstone, id, std::nullopt, b});
+      return Status::Ok();
+    }));
+  }
+  for (const RawChange& c : changes) {
+    if (c.old_blob) XMAP_TRY(account(view, c.kind, *c.old_blob, -1, expect));
+    if (c.new_blob) XMAP_TRY(account(view, c.kind, *c.new_blob, +1, expect));
+  }
+  if (!(expect == *stored)) return v.fail("summary", *summary_blob, "does not add up to the state it describes");
+  verified.insert(summary_blob->hex());
+  return Status::Ok();
+}
+
+}  // namespace xmap
