@@ -1,4 +1,13 @@
+set(XMAP_HOOKS ${PROJECT_SOURCE_DIR}/hooks/pre-receive)
+add_custom_command(
+  OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/hooks_data.h
+  COMMAND ${CMAKE_COMMAND} "-DHOOKS=${XMAP_HOOKS}" -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/hooks_data.h
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_hooks.cmake
+  DEPENDS ${XMAP_HOOKS} ${CMAKE_CURRENT_SOURCE_DIR}/embed_hooks.cmake)
+
 add_library(xmap_cli STATIC
+  ${CMAKE_CURRENT_BINARY_DIR}/hooks_data.h
+  cmd_hooks.cpp
   common.cpp
   cmd_init.cpp
   cmd_record.cpp
@@ -18,7 +27,7 @@ add_library(xmap_cli STATIC
   cmd_push.cpp
   cmd_clone.cpp
   transfer.cpp)
-target_include_directories(xmap_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_include_directories(xmap_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_compile_definitions(xmap_cli PUBLIC XMAP_VERSION="${PROJECT_VERSION}")
 target_link_libraries(xmap_cli PUBLIC xmap CLI11::CLI11 nlohmann_json::nlohmann_json
   PRIVATE xmap_warnings)

@@ -23,10 +23,13 @@ int report(Context& ctx, const Status& status) {
   }
 }
 
-Result<Repository> open_repository(Context&) {
+Result<Repository> open_repository(Context& ctx) {
   std::error_code ec;
   std::string here = std::filesystem::current_path(ec).string();
-  return Repository::open(ec ? "." : here);
+  // Inside a pre-receive hook git keeps the pushed objects in a quarantine that only its
+  // environment variables reveal.
+  bool in_hook = ctx.getenv("GIT_QUARANTINE_PATH") != nullptr && ctx.getenv("GIT_DIR") != nullptr;
+  return Repository::open(ec ? "." : here, in_hook);
 }
 
 std::string resolve_agent(const Repository& repo, const std::string& flag) {

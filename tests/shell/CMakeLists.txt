@@ -13,6 +13,7 @@ set(XMAP_SHELL_TESTS
   t1800-git-compat
   t2000-merge
   t2100-transport
+  t2200-hooks
 )
 foreach(t ${XMAP_SHELL_TESTS})
   add_test(NAME shell/${t} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${t}.sh)

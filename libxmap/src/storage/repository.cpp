@@ -146,10 +146,11 @@ Result<Repository> Repository::init(const std::string& path, const InitOptions& 
   return repo;
 }
 
-Result<Repository> Repository::open(const std::string& path) {
+Result<Repository> Repository::open(const std::string& path, bool git_environment) {
   git::ensure_init();
   git_repository* raw = nullptr;
-  int rc = git_repository_open_ext(&raw, path.c_str(), 0, nullptr);
+  int rc = git_environment ? git_repository_open_ext(&raw, nullptr, GIT_REPOSITORY_OPEN_FROM_ENV, nullptr)
+                           : git_repository_open_ext(&raw, path.c_str(), 0, nullptr);
   if (rc < 0) return Error(Code::not_repository, "not an xmap repository: '{}'", path);
   auto impl = std::make_unique<Impl>();
   impl->repo.reset(raw);

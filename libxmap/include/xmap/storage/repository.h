@@ -105,7 +105,10 @@ class Repository {
   static Result<Repository> init(const std::string& path, const InitOptions& options);
   // Opens the repository at or above `path` (as git discovers). Code::not_repository when there
   // is none or it holds no xmap state.
-  static Result<Repository> open(const std::string& path);
+  // With `git_environment`, libgit2 honours GIT_DIR, GIT_OBJECT_DIRECTORY and
+  // GIT_ALTERNATE_OBJECT_DIRECTORIES, as it must inside a git hook that runs while pushed
+  // objects are still in git's quarantine; the caller decides (the library reads no environment).
+  static Result<Repository> open(const std::string& path, bool git_environment = false);
 
   Repository(Repository&&) noexcept;
   Repository& operator=(Repository&&) noexcept;
