@@ -12,10 +12,12 @@ struct FetchArgs {
 int run_fetch(Context& ctx, const FetchArgs& a) {
   XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
   XMAP_ASSIGN_OR_REPORT(std::string url, remote_url(repo.git_dir(), a.remote));
+  XMAP_ASSIGN_OR_REPORT(bool configured, is_remote(repo.git_dir(), a.remote));
+  std::string tracking = configured ? a.remote : "";  // a path or URL: FETCH_HEAD only
   XMAP_ASSIGN_OR_REPORT(FetchReport r,
-                        fetch_verified(repo.git_dir(), repo.format(), url, a.remote, transfer_options(ctx, a.quiet)));
+                        fetch_verified(repo.git_dir(), repo.format(), url, tracking, transfer_options(ctx, a.quiet)));
   if (a.json) *ctx.out << fetch_json(r).dump() << "\n";
-  else if (!a.quiet) print_fetch(ctx, a.remote, r);
+  else if (!a.quiet) print_fetch(ctx, configured ? a.remote : "FETCH_HEAD", r);
   return kExitOk;
 }
 

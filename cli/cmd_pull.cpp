@@ -24,12 +24,14 @@ int run_pull(Context& ctx, const PullArgs& a) {
   o.policy = policy;
   XMAP_ASSIGN_OR_REPORT(o.commit, patch_options(ctx, repo, a.agent, ""));
   XMAP_ASSIGN_OR_REPORT(std::string url, remote_url(repo.git_dir(), a.remote));
+  XMAP_ASSIGN_OR_REPORT(bool configured, is_remote(repo.git_dir(), a.remote));
+  std::string tracking = configured ? a.remote : "";  // a path or URL: FETCH_HEAD only
   XMAP_ASSIGN_OR_REPORT(FetchReport f,
-                        fetch_verified(repo.git_dir(), repo.format(), url, a.remote, transfer_options(ctx, a.quiet)));
+                        fetch_verified(repo.git_dir(), repo.format(), url, tracking, transfer_options(ctx, a.quiet)));
   Oid theirs;
   for (const auto& [b, id] : f.branches)
     if (b == f.head_branch) theirs = id;
-  o.theirs_name = a.remote + "/" + f.head_branch;
+  o.theirs_name = configured ? a.remote + "/" + f.head_branch : url;
   // Reopen: the fetched objects arrived in packs this handle has not seen.
   XMAP_ASSIGN_OR_REPORT(Repository fresh, open_repository(ctx));
   XMAP_ASSIGN_OR_REPORT(MergeResult m, merge_into_head(fresh, theirs, o));
@@ -38,7 +40,7 @@ int run_pull(Context& ctx, const PullArgs& a) {
     j["fetch"] = fetch_json(f);
     *ctx.out << j.dump() << "\n";
   } else {
-    if (!a.quiet) print_fetch(ctx, a.remote, f);
+    if (!a.quiet) print_fetch(ctx, configured ? a.remote : "FETCH_HEAD", f);
     print_merge(ctx, m, false);
   }
   return kExitOk;

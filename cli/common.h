@@ -76,6 +76,7 @@ void setup_pull(CLI::App&, Context&);
 void setup_push(CLI::App&, Context&);
 void setup_clone(CLI::App&, Context&);
 void setup_hooks(CLI::App&, Context&);
+void setup_simulate(CLI::App&, Context&);
 
 // Resolves REV (default HEAD) to a commit.
 Result<Oid> resolve_rev(const Repository& repo, const std::string& rev);

@@ -35,8 +35,11 @@ nlohmann::json fetch_json(const FetchReport& r) {
 void print_fetch(Context& ctx, const std::string& remote, const FetchReport& r) {
   *ctx.err << fmt::format("fetched {} new commit{} ({} objects, {} bytes)\n", r.commits, r.commits == 1 ? "" : "s",
                           r.objects, r.bytes);
-  for (const auto& [name, id] : r.branches)
-    *ctx.err << fmt::format("  {} -> {}/{}\n", id.short_hex(), remote, name);
+  for (const auto& [name, id] : r.branches) {
+    if (remote == "FETCH_HEAD" && name != r.head_branch) continue;
+    *ctx.err << (remote == "FETCH_HEAD" ? fmt::format("  {} -> FETCH_HEAD\n", id.short_hex())
+                                        : fmt::format("  {} -> {}/{}\n", id.short_hex(), remote, name));
+  }
 }
 
 }  // namespace xmap::cli

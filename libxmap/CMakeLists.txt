@@ -34,7 +34,8 @@ add_library(xmap_merge STATIC
   src/merge/revert.cpp
   src/merge/merge.cpp
   src/merge/verify.cpp
-  src/merge/fetch.cpp)
+  src/merge/fetch.cpp
+  src/merge/simulate.cpp)
 target_link_libraries(xmap_merge PUBLIC xmap_storage PRIVATE xmap_warnings)
 
 # The whole library, for the CLI and tests.

@@ -3,7 +3,11 @@ test_description='every command answers -h and --help with usage on stdout and e
 has a man page whose SYNOPSIS names it'
 . "$(dirname "$0")/test-lib.sh"
 
-commands="init record delete revert log show state stats diff export fsck merge"
+commands="init record delete revert log show state stats diff export fsck merge remote fetch pull push clone"
+# Commands with subcommands: `xmap CMD -h` lists them (its usage reads `xmap CMD [OPTIONS]
+# SUBCOMMAND`), each `xmap CMD SUB -h` prints its own usage, and CMD's page names each in its
+# SYNOPSIS. Entries are CMD:SUB.
+subcommands="remote:add remote:remove remote:list"
 
 test_expect_success 'the command list matches doc/commands.md' '
 	sed -n "s/^- \`xmap \([a-z]*\).*/\1/p" "$XMAP_SOURCE_DIR/doc/commands.md" >doc-commands &&
@@ -62,6 +66,41 @@ for cmd in $commands; do
 		grep '^\\.SH EXIT STATUS' \"\$page\"
 	"
 done
+
+for entry in $subcommands; do
+	cmd=${entry%%:*} sub=${entry#*:}
+	test_expect_success "xmap $cmd -h lists the subcommand $sub" "
+		xmap $cmd -h >out-h 2>err &&
+		test_must_be_empty err &&
+		grep '^Usage: xmap $cmd \\[OPTIONS\\] SUBCOMMAND' out-h &&
+		sed -n '/^Subcommands:/,\$s/^  \\([a-z]*\\) .*/\\1/p' out-h >listed &&
+		grep -x '$sub' listed
+	"
+
+	test_expect_success "xmap $cmd $sub -h and --help print its usage and exit 0" "
+		xmap $cmd $sub -h >out-h 2>err &&
+		test_must_be_empty err &&
+		grep '^Usage: xmap $cmd $sub ' out-h &&
+		xmap $cmd $sub --help >out-help 2>err &&
+		test_must_be_empty err &&
+		test_cmp out-h out-help &&
+		mkdir -p nowhere &&
+		xmap -C nowhere $cmd $sub --help >out-nowhere &&
+		test_cmp out-h out-nowhere
+	"
+
+	test_expect_success "man/xmap-$cmd.1 names xmap $cmd $sub in its SYNOPSIS" "
+		sed -n '/^\\.SH SYNOPSIS/,/^\\.SH /p' \"\$XMAP_SOURCE_DIR/man/xmap-$cmd.1\" >synopsis &&
+		grep 'xmap $cmd $sub' synopsis
+	"
+done
+
+test_expect_success 'a command with subcommands but none given is a usage error (exit 129)' '
+	for entry in $subcommands; do
+		test_must_fail --code=129 xmap ${entry%%:*} 2>err &&
+		test -s err || return 1
+	done
+'
 
 test_expect_success 'man/xmap.1 exists and names every command page' '
 	page="$XMAP_SOURCE_DIR/man/xmap.1" &&

@@ -117,6 +117,24 @@ test_expect_success 'a real git daemon on 127.0.0.1 serves clone, fetch and (whe
 	daemon_stop
 '
 
+test_expect_success 'a peer named by path sets only FETCH_HEAD' '
+	make_nodes 1 ee000000 >f8.jsonl &&
+	xmap -C b.xmap record --nodes "$TRASH/f8.jsonl" >/dev/null &&
+	xmap -C a.xmap fetch -q "$TRASH/b.xmap" &&
+	test "$(git -C a.xmap rev-parse FETCH_HEAD)" = "$(git -C b.xmap rev-parse main)" &&
+	test_must_fail git -C a.xmap rev-parse --verify -q "refs/remotes/$TRASH/b.xmap/main" &&
+	xmap -C a.xmap pull -q ../b.xmap >out &&
+	grep -e "^merged " -e "^fast-forward " out &&
+	test "$(xmap -C a.xmap diff main FETCH_HEAD --stat)" = "0 inserted, 0 deleted, 0 superseded"
+'
+
+test_expect_success 'clone refuses a DIR that exists, and leaves it alone' '
+	mkdir keep && echo precious >keep/file &&
+	test_must_fail --code=128 xmap clone -q a.xmap keep 2>err &&
+	grep "already exists" err &&
+	test "$(cat keep/file)" = precious
+'
+
 test_expect_success 'setup: a peer to corrupt' '
 	xmap clone -q a.xmap evil.xmap &&
 	xmap -C a.xmap remote add evil ../evil.xmap &&

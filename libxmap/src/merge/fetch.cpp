@@ -40,6 +40,8 @@ Result<FetchReport> clone_verified(const std::string& given_url, const std::stri
   std::string url = given_url;
   if (url.find("://") == std::string::npos && std::filesystem::exists(url, ec))
     url = std::filesystem::absolute(url, ec).lexically_normal().string();
+  // Never into something that exists: a failed clone removes DIR, which must then be ours.
+  if (std::filesystem::exists(dir, ec)) return Error(Code::conflict, "'{}' already exists", dir);
   XMAP_TRY(init_bare(dir));
   auto fail = [&](Status s) -> Result<FetchReport> {
     std::error_code rm;

@@ -202,11 +202,23 @@ class GitQuarantine final : public Quarantine {
       }
     }
     XMAP_TRY(fsync_dir(to));
-    if (remote.empty()) return Status::Ok();
     git_odb* odb = nullptr;
     if (git_repository_odb(&odb, real_.get()) == 0) {
       git_odb_refresh(odb);
       git_odb_free(odb);
+    }
+    if (remote.empty()) {
+      // A peer named by path or URL, not a configured remote: as git, only FETCH_HEAD records
+      // what came (the peer's HEAD branch).
+      for (const auto& [branch, id] : branches_) {
+        if (branch != head_) continue;
+        git_reference* out = nullptr;
+        git_oid g = git::to_git(id);
+        XMAP_GIT(git_reference_create(&out, real_.get(), "FETCH_HEAD", &g, 1, "xmap fetch"),
+                 "unable to update FETCH_HEAD");
+        git_reference_free(out);
+      }
+      return Status::Ok();
     }
     for (const auto& [branch, id] : branches_) {
       std::string name = fmt::format("refs/remotes/{}/{}", remote, branch);
@@ -287,6 +299,13 @@ Result<std::string> remote_url(const std::string& git_dir, const std::string& na
     return url;
   }
   return name;
+}
+
+Result<bool> is_remote(const std::string& git_dir, const std::string& name) {
+  XMAP_ASSIGN(auto remotes, remote_list(git_dir));
+  for (const auto& r : remotes)
+    if (r.first == name) return true;
+  return false;
 }
 
 Status push_branch(const std::string& git_dir, const std::string& url, const std::string& branch,

@@ -47,7 +47,8 @@ class Quarantine {
   virtual bool known(const Oid& id) const = 0;
 
   // Moves the received packs into the real repository (fsynced) and sets
-  // refs/remotes/REMOTE/BRANCH to the fetched branches (all when remote is empty: none).
+  // refs/remotes/REMOTE/BRANCH to the fetched branches; with an empty `remote` (a peer named
+  // by path or URL) only FETCH_HEAD, at the peer's HEAD branch.
   virtual Status accept(const std::string& remote) = 0;
 };
 
@@ -57,6 +58,8 @@ Status remote_remove(const std::string& git_dir, const std::string& name);
 Result<std::vector<std::pair<std::string, std::string>>> remote_list(const std::string& git_dir);
 // NAME's url, or NAME itself when it is no configured remote (a path or URL).
 Result<std::string> remote_url(const std::string& git_dir, const std::string& name);
+// Whether NAME is a configured remote.
+Result<bool> is_remote(const std::string& git_dir, const std::string& name);
 
 // Pushes local `branch` to the peer's branch of the same name without forcing: Code::
 // not_fast_forward when the peer has moved on (fetch and merge first).
