@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The main job, for now: two robots record forays into their own repositories, share history
-# over a real git transport, and compare states. (Merging arrives with `xmap pull`.)
+# The main job, for now: two robots record forays into their own repositories, trade over a
+# real git transport, and converge to one map. (The fleet trade loop grows from this.)
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 xmap() { "${XMAP:-xmap}" "$@"; }
@@ -15,8 +15,8 @@ step "robot1 creates its map and records a foray along BROAD"
 xmap init --agent robot1 robot1.xmap
 xmap -C robot1.xmap record --nodes "$here/data/robot1-foray1.jsonl" -m "foray 1 along BROAD"
 
-step "robot2 clones robot1's map with plain git and records a foray along ORI"
-git clone --quiet --bare robot1.xmap robot2.xmap
+step "robot2 clones robot1's map (verified on arrival) and records a foray along ORI"
+xmap clone robot1.xmap robot2.xmap
 git -C robot2.xmap config xmap.agent robot2
 xmap -C robot2.xmap record --nodes "$here/data/robot2-foray1.jsonl" -m "foray 1 along ORI"
 
@@ -27,24 +27,32 @@ step "the two maps have diverged"
 echo "robot1 state: $(xmap -C robot1.xmap state)"
 echo "robot2 state: $(xmap -C robot2.xmap state)"
 
-step "robot1 fetches robot2's patches over git and compares node sets"
-git -C robot1.xmap fetch --quiet ../robot2.xmap main:refs/remotes/robot2/main
+step "robot1 fetches robot2's patches and compares node sets"
+xmap -C robot1.xmap remote add robot2 ../robot2.xmap
+xmap -C robot1.xmap fetch robot2
 base=$(git -C robot1.xmap merge-base main robot2/main)
-echo "common state: $(xmap -C robot1.xmap state "$base")"
+echo "common state:      $(xmap -C robot1.xmap state "$base")"
 echo "robot1 since then: $(xmap -C robot1.xmap diff "$base" main --stat)"
 echo "robot2 since then: $(xmap -C robot1.xmap diff "$base" robot2/main --stat)"
-xmap -C robot1.xmap diff main robot2/main --stat
+
+step "they trade: robot1 pulls robot2 (a union merge), robot2 pulls robot1"
+xmap -C robot1.xmap pull -q robot2
+xmap -C robot2.xmap pull -q origin
+s1=$(xmap -C robot1.xmap state) s2=$(xmap -C robot2.xmap state)
+echo "robot1 state: $s1"
+echo "robot2 state: $s2"
+if [ "$s1" = "$s2" ]; then echo "converged: one map on both robots"; else echo "DIVERGED" >&2; exit 1; fi
 
 step "history of robot1"
 xmap -C robot1.xmap log --oneline
 
-step "state of robot1"
+step "the merged map"
 xmap -C robot1.xmap stats
 xmap -C robot1.xmap fsck
 
 step "git sees a normal repository"
 git -C robot1.xmap fsck --strict --no-progress && echo "git fsck --strict: clean"
-git -C robot1.xmap log --format='%h %an %s' main
+git -C robot1.xmap log --format='%h %an %s' --graph main
 
 echo
 echo "repositories left in $work"

@@ -6,3 +6,10 @@ add_subdirectory(shell)
 add_subdirectory(bench)
 
 add_test(NAME man-lint COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/lint-man.sh ${PROJECT_SOURCE_DIR}/man)
+
+# The README's main job runs in the suite, so that it cannot rot.
+set(example_dir ${CMAKE_CURRENT_BINARY_DIR}/example-two-robots)
+add_test(NAME example-two-robots
+  COMMAND bash -c "rm -rf '${example_dir}' && exec bash '${PROJECT_SOURCE_DIR}/examples/two-robots.sh' '${example_dir}'")
+# It exits non-zero if the robots do not converge, or any step fails.
+set_tests_properties(example-two-robots PROPERTIES ENVIRONMENT "XMAP=$<TARGET_FILE:xmap_exe>")
