@@ -41,6 +41,10 @@ using OdbObjectPtr = Handle<git_odb_object, git_odb_object_free>;
 using ConfigPtr = Handle<git_config, git_config_free>;
 using RevwalkPtr = Handle<git_revwalk, git_revwalk_free>;
 
+// Creates a bare repository with branch main at `path` (and its parents). Conflict when `path`
+// is a git repository already.
+Result<RepoPtr> create_bare(const std::string& path);
+
 inline git_oid to_git(const Oid& o) {
   git_oid g;
   std::memcpy(g.id, o.bytes.data(), 20);

@@ -358,20 +358,6 @@ Status set_branch(const std::string& git_dir, const std::string& branch, const O
   return Status::Ok();
 }
 
-Status init_bare(const std::string& path) {
-  git::ensure_init();
-  git_repository* probe = nullptr;
-  if (git_repository_open_ext(&probe, path.c_str(), GIT_REPOSITORY_OPEN_NO_SEARCH, nullptr) == 0) {
-    git_repository_free(probe);
-    return Error(Code::conflict, "'{}' is already a git repository", path);
-  }
-  git_repository_init_options opts = GIT_REPOSITORY_INIT_OPTIONS_INIT;
-  opts.flags = GIT_REPOSITORY_INIT_BARE | GIT_REPOSITORY_INIT_MKPATH;
-  opts.initial_head = "main";
-  git_repository* raw = nullptr;
-  XMAP_GIT(git_repository_init_ext(&raw, path.c_str(), &opts), fmt::format("unable to create '{}'", path));
-  git_repository_free(raw);
-  return Status::Ok();
-}
+Status init_bare(const std::string& path) { return git::create_bare(path).status(); }
 
 }  // namespace xmap

@@ -108,18 +108,10 @@ Result<Repository> Repository::init(const std::string& path, const InitOptions& 
     return Error(Code::invalid, "fan-out {} out of range 0..3", options.format.fanout);
   if (!options.agent.empty() && !valid_agent_name(options.agent))
     return Error(Code::invalid, "bad agent name '{}'", options.agent);
-  git_repository* probe = nullptr;
-  if (git_repository_open_ext(&probe, path.c_str(), GIT_REPOSITORY_OPEN_NO_SEARCH, nullptr) == 0) {
-    git_repository_free(probe);
-    return Error(Code::conflict, "'{}' is already a git repository", path);
-  }
-  git_repository_init_options opts = GIT_REPOSITORY_INIT_OPTIONS_INIT;
-  opts.flags = GIT_REPOSITORY_INIT_BARE | GIT_REPOSITORY_INIT_MKPATH;
-  opts.initial_head = "main";
-  git_repository* raw = nullptr;
-  XMAP_GIT(git_repository_init_ext(&raw, path.c_str(), &opts), fmt::format("unable to create '{}'", path));
+  XMAP_ASSIGN(git::RepoPtr created, git::create_bare(path));
+  git_repository* raw = created.get();
   auto impl = std::make_unique<Impl>();
-  impl->repo.reset(raw);
+  impl->repo = std::move(created);
   impl->format = options.format;
   impl->git_dir = git_repository_path(raw);
   Repository repo(std::move(impl));
