@@ -14,6 +14,11 @@ void ensure_init() {
     // We validate every object we write ourselves; re-reading each referenced object's header
     // on creation costs ten times the write.
     git_libgit2_opts(GIT_OPT_ENABLE_STRICT_OBJECT_CREATION, 0);
+    // The fan-out trees (256 entries, ~7 KB) exceed libgit2's 4 KiB tree cache, so every path
+    // lookup unpacked and re-hashed them. As git does, objects are not re-hashed on every read:
+    // received packs are hashed by the indexer, and fsck checks the rest.
+    git_libgit2_opts(GIT_OPT_SET_CACHE_OBJECT_LIMIT, GIT_OBJECT_TREE, size_t(1) << 20);
+    git_libgit2_opts(GIT_OPT_ENABLE_STRICT_HASH_VERIFICATION, 0);
   });
 }
 
