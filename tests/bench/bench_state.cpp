@@ -79,11 +79,4 @@ int run(int argc, char** argv) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  try {
-    return run(argc, argv);
-  } catch (const std::exception& e) {
-    fmt::print(stderr, "error: {}\n", e.what());
-    return bench::kExitError;
-  }
-}
+int main(int argc, char** argv) { return bench::guarded_main(argc, argv, run); }

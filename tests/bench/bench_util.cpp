@@ -291,4 +291,13 @@ void MapBuilder::add_nodes(uint64_t count, uint64_t chunk, std::string_view labe
   std::filesystem::remove(file);
 }
 
+int guarded_main(int argc, char** argv, int (*run)(int, char**)) {
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    fmt::print(stderr, "error: {}\n", e.what());
+    return kExitError;
+  }
+}
+
 }  // namespace bench

@@ -137,4 +137,8 @@ void isolate_environment(const std::string& home);
 // Times `spawn` `reps` times after one untimed warm-up run; returns the wall times.
 std::vector<double> time_runs(const Spawn& spawn, int reps);
 
+// Runs `run`, turning an exception into "error: ..." on stderr and kExitError: every
+// benchmark's main.
+int guarded_main(int argc, char** argv, int (*run)(int, char**));
+
 }  // namespace bench
