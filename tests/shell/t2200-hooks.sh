@@ -36,6 +36,15 @@ test_expect_success 'a push whose state fails fsck is refused, and central keeps
 	test "$(git -C central.xmap rev-parse main)" = "$before"
 '
 
+test_expect_success 'a bad commit followed by a good one is refused too' '
+	before=$(git -C central.xmap rev-parse main) &&
+	good_tree=$(git -C robot.xmap rev-parse main^{tree}) &&
+	fix=$(git_commit_tree robot.xmap $good_tree -p $bad -m fix) &&
+	test_must_fail git -C robot.xmap push --quiet origin "$fix:refs/heads/main" 2>err &&
+	grep "xmap: refusing refs/heads/main: the state of commit $bad fails" err &&
+	test "$(git -C central.xmap rev-parse main)" = "$before"
+'
+
 test_expect_success 'a rewind and a deletion are refused' '
 	test_must_fail git -C robot.xmap push --quiet --force origin main~1:refs/heads/main 2>err &&
 	grep "non-fast-forward" err &&
