@@ -19,12 +19,6 @@ struct UnionFind {
   void unite(size_t a, size_t b) { parent[find(a)] = find(b); }
 };
 
-bool is_fanout_dir(std::string_view name) {
-  return name.size() == 2 && std::all_of(name.begin(), name.end(), [](char c) {
-           return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f');
-         });
-}
-
 constexpr uint32_t kBlob = 0100644, kTree = 040000;
 
 class Checker {
@@ -44,7 +38,7 @@ class Checker {
     for (const auto& e : entries) {
       std::string path = where + e.name;
       if (depth > 0) {
-        if (!is_fanout_dir(e.name)) { problem("bad-path", path, "not a fan-out directory"); continue; }
+        if (!is_fanout_name(e.name)) { problem("bad-path", path, "not a fan-out directory"); continue; }
         if (e.mode != kTree) { problem("bad-mode", path, fmt::format("mode {:o}, want a directory", e.mode)); continue; }
         XMAP_TRY(walk(e.id, depth - 1, path + "/", kind, leaves));
         continue;

@@ -10,12 +10,6 @@ namespace {
 
 constexpr uint32_t kBlob = 0100644, kTree = 040000;
 
-bool is_fanout_dir(std::string_view name) {
-  return name.size() == 2 && std::all_of(name.begin(), name.end(), [](char c) {
-           return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f');
-         });
-}
-
 // git's tree order: names compared as if directories ended in '/'.
 bool git_before(const Repository::TreeItem& a, const Repository::TreeItem& b) {
   std::string x = a.name + (a.mode == kTree ? "/" : ""), y = b.name + (b.mode == kTree ? "/" : "");
@@ -51,7 +45,7 @@ class Verifier {
       std::string path = where + e.name;
       if (i && !git_before(entries[i - 1], e)) return fail(path, id, "tree entries are unsorted or duplicated");
       if (depth > 0) {
-        if (!is_fanout_dir(e.name)) return fail(path, e.id, "not a fan-out directory");
+        if (!is_fanout_name(e.name)) return fail(path, e.id, "not a fan-out directory");
         if (e.mode != kTree) return fail(path, e.id, fmt::format("mode {:o}, want a directory", e.mode));
         XMAP_TRY(tree(e.id, depth - 1, kind, path + "/"));
         continue;

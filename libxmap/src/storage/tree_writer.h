@@ -31,7 +31,5 @@ Result<Oid> edit_state_tree(git_repository* repo, PackWriter& pack, const Format
 Status diff_state_trees(git_repository* repo, const Format& format, const Oid& a, const Oid& b,
                         std::vector<RawChange>& out);
 
-// Validates a fan-out directory or leaf name and extracts the UUID of a leaf.
-bool is_fanout_name(std::string_view name);
 
 }  // namespace xmap

@@ -178,6 +178,9 @@ class Repository {
   std::unique_ptr<Impl> impl_;
 };
 
+// Whether `name` can be a fan-out directory: two lowercase hex digits.
+bool is_fanout_name(std::string_view name);
+
 // The path of an entry below the root, e.g. "nodes/1f/a0/<uuid>" for fan-out 2.
 std::string entry_path(const Format& format, EntryKind kind, const Uuid& id);
 
