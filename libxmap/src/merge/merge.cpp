@@ -70,6 +70,15 @@ Result<Oid> union_states(Repository& repo, WriteBatch& batch, const Oid& base, c
   return batch.edit_state(ours, list, summary);
 }
 
+Result<MergeOutcome> merge_states(Repository& repo, WriteBatch& batch, const Oid& base,
+                                  const Oid& ours, const Oid& theirs, const MergeOptions& options) {
+  if (options.policy != MergePolicy::union_)
+    return Error(Code::invalid, "merge policy '{}' is not available yet", merge_policy_name(options.policy));
+  MergeOutcome out;
+  XMAP_ASSIGN(out.tree, union_states(repo, batch, base, ours, theirs, out.stats));
+  return out;
+}
+
 Result<MergeResult> merge_into_head(Repository& repo, const Oid& theirs, const MergeOptions& options) {
   if (options.policy != MergePolicy::union_)
     return Error(Code::invalid, "merge policy '{}' is not available yet", merge_policy_name(options.policy));
@@ -97,7 +106,10 @@ Result<MergeResult> merge_into_head(Repository& repo, const Oid& theirs, const M
     return result;
   }
   auto batch = repo.begin_write();
-  XMAP_ASSIGN(Oid tree, union_states(repo, *batch, base_commit.tree, our_commit.tree, their_commit.tree, result.stats));
+  XMAP_ASSIGN(MergeOutcome outcome, merge_states(repo, *batch, base_commit.tree, our_commit.tree,
+                                                 their_commit.tree, options));
+  result.stats = outcome.stats;
+  const Oid& tree = outcome.tree;
   std::string name = options.theirs_name.empty() ? theirs.short_hex() : options.theirs_name;
   std::string message = fmt::format(
       "Merge {}\n\nXmap-Agent: {}\nXmap-Policy: {}\nXmap-Inserted: {}\nXmap-Deleted: {}\n", name,

@@ -30,6 +30,16 @@ struct MergeOptions {
   std::string theirs_name;  // for the message, e.g. "robot2/main"
 };
 
+// The merged state of two states with merge base `base` (all three trees), under
+// `options.policy`, without committing: what merge_into_head commits, and what the git merge
+// strategy git-merge-xmap writes to git's index. New objects go into `batch`.
+struct MergeOutcome {
+  Oid tree;
+  MergeStats stats;
+};
+Result<MergeOutcome> merge_states(Repository& repo, WriteBatch& batch, const Oid& base,
+                                  const Oid& ours, const Oid& theirs, const MergeOptions& options);
+
 struct MergeResult {
   enum class Kind { up_to_date, fast_forward, merged } kind = Kind::up_to_date;
   CommitInfo head;  // the branch's commit afterwards
