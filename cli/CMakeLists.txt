@@ -37,3 +37,11 @@ add_executable(xmap_exe main.cpp)
 set_target_properties(xmap_exe PROPERTIES OUTPUT_NAME xmap RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 target_link_libraries(xmap_exe PRIVATE xmap_cli xmap_warnings)
 install(TARGETS xmap_exe RUNTIME DESTINATION bin)
+
+# The merge strategy git runs for `git merge -s xmap` (git looks for git-merge-NAME in its
+# exec-path and on PATH), beside xmap in the build tree and when installed.
+add_executable(git_merge_xmap_exe git_merge_xmap.cpp)
+set_target_properties(git_merge_xmap_exe PROPERTIES OUTPUT_NAME git-merge-xmap
+  RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+target_link_libraries(git_merge_xmap_exe PRIVATE xmap_cli xmap_warnings)
+install(TARGETS git_merge_xmap_exe RUNTIME DESTINATION bin)

@@ -15,6 +15,7 @@ set(XMAP_SHELL_TESTS
   t2100-transport
   t2200-hooks
   t2300-simulate
+  t2400-git-merge-strategy
 )
 foreach(t ${XMAP_SHELL_TESTS})
   add_test(NAME shell/${t} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${t}.sh)
