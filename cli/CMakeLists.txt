@@ -27,6 +27,7 @@ add_library(xmap_cli STATIC
   cmd_push.cpp
   cmd_clone.cpp
   cmd_simulate.cpp
+  plot.cpp
   transfer.cpp)
 target_include_directories(xmap_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_compile_definitions(xmap_cli PUBLIC XMAP_VERSION="${PROJECT_VERSION}")

@@ -8,6 +8,7 @@ packages="
   libgit2-dev libeigen3-dev libcli11-dev libfmt-dev
   libgtest-dev libgmock-dev nlohmann-json3-dev libsimdjson-dev
   libssl-dev zlib1g-dev groff-base python3
+  gnuplot-nox fonts-dejavu-core
 "
 
 missing=""
