@@ -9,6 +9,7 @@ namespace {
 struct InitArgs {
   std::string dir = ".";
   int fanout = 2;
+  std::string choice = "inliers";
   std::string agent;
 };
 
@@ -16,6 +17,7 @@ int run_init(Context& ctx, const InitArgs& a) {
   std::filesystem::path path = std::filesystem::absolute(a.dir).lexically_normal();
   InitOptions opts;
   opts.format.fanout = a.fanout;
+  opts.format.choice = *parse_choice(a.choice);
   opts.agent = a.agent;
   auto repo = Repository::init(path.string(), opts);
   if (!repo.ok()) {
@@ -33,6 +35,9 @@ void setup_init(CLI::App& app, Context& ctx) {
   CLI::App* cmd = app.add_subcommand("init", "Create an empty xmap repository");
   cmd->add_option("--fanout", a->fanout, "Directory levels above each node blob, 0..3 (default 2)")
       ->check(CLI::Range(0, 3));
+  cmd->add_option("--choice", a->choice,
+                  "Γ_M's choice policy for the fleet: inliers (default), appearance or memory")
+      ->check(CLI::IsMember({"inliers", "appearance", "memory"}));
   cmd->add_option("--agent", a->agent, "Default recording agent (config xmap.agent)");
   cmd->add_option("DIR", a->dir, "Where to create it (default .)");
   cmd->callback([a, &ctx] { ctx.exit_code = run_init(ctx, *a); });

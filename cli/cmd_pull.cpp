@@ -12,7 +12,8 @@ namespace {
 
 struct PullArgs {
   std::string remote;
-  std::string policy = "union";
+  std::string policy = "match";
+  std::string choice;
   std::string agent;
   bool quiet = false, json = false;
 };
@@ -22,6 +23,7 @@ int run_pull(Context& ctx, const PullArgs& a) {
   XMAP_ASSIGN_OR_REPORT(MergePolicy policy, parse_policy(a.policy));
   MergeOptions o;
   o.policy = policy;
+  if (!a.choice.empty()) o.choice = parse_choice(a.choice);
   XMAP_ASSIGN_OR_REPORT(o.commit, patch_options(ctx, repo, a.agent, ""));
   XMAP_ASSIGN_OR_REPORT(std::string url, remote_url(repo.git_dir(), a.remote));
   XMAP_ASSIGN_OR_REPORT(bool configured, is_remote(repo.git_dir(), a.remote));
@@ -52,8 +54,11 @@ void setup_pull(CLI::App& app, Context& ctx) {
   auto a = std::make_shared<PullArgs>();
   CLI::App* cmd = app.add_subcommand("pull", "Fetch from a peer and merge its map");
   cmd->add_option("REMOTE", a->remote, "A configured peer, a path or a URL")->required();
-  cmd->add_option("--policy", a->policy, "union (default; match arrives with the localiser)")
+  cmd->add_option("--policy", a->policy, "match (Γ_M, default) or union (Γ∪)")
       ->check(CLI::IsMember({"union", "match"}));
+  cmd->add_option("--choice", a->choice,
+                  "Γ_M's choice policy; must be the map's (xmap init --choice), which is the default")
+      ->check(CLI::IsMember({"inliers", "appearance", "memory"}));
   cmd->add_option("--agent", a->agent, "Agent recorded on the merge commit");
   cmd->add_flag("-q,--quiet", a->quiet, "No progress or summary");
   cmd->add_flag("--json", a->json, "Report the fetch and the merge as JSON");

@@ -50,7 +50,7 @@ constexpr const char* kUsage =
     "The xmap merge strategy for git: run by `git merge -s xmap` and `git pull -s xmap`\n"
     "(or by any merge once `git config pull.twohead xmap` is set), not by hand.\n"
     "-X policy=NAME (git merge -X) chooses the policy; else XMAP_MERGE_POLICY, else the\n"
-    "config xmap.policy, else union. Exit 0 merged (the result is in the index and the work\n"
+    "config xmap.policy, else match. Exit 0 merged (the result is in the index and the work\n"
     "tree), 2 not merged (nothing changed).\n";
 
 struct Args {
@@ -128,7 +128,7 @@ int run_git(const std::vector<std::string>& args, std::string* out = nullptr) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-// -X policy=NAME, else XMAP_MERGE_POLICY, else xmap.policy, else union.
+// -X policy=NAME, else XMAP_MERGE_POLICY, else xmap.policy, else match (as xmap pull).
 Result<MergePolicy> choose_policy(const std::vector<std::string>& xopts) {
   std::string name;
   for (const std::string& x : xopts) {
@@ -144,7 +144,7 @@ Result<MergePolicy> choose_policy(const std::vector<std::string>& xopts) {
   // reaches us only as GIT_CONFIG_PARAMETERS) counts too.
   if (name.empty() && run_git({"config", "--get", "xmap.policy"}, &name) == 0)
     while (!name.empty() && (name.back() == '\n' || name.back() == '\r')) name.pop_back();
-  if (name.empty()) name = "union";
+  if (name.empty()) name = "match";
   return cli::parse_policy(name);
 }
 

@@ -24,6 +24,8 @@ add_library(xmap_storage STATIC
   src/storage/tree_writer.cpp
   src/storage/repository.cpp
   src/storage/patch.cpp
+  src/storage/overlay.cpp
+  src/storage/derive.cpp
   src/storage/remote.cpp)
 target_link_libraries(xmap_storage PUBLIC xmap_model
   PRIVATE xmap_warnings PkgConfig::LIBGIT2 ZLIB::ZLIB)
@@ -32,6 +34,7 @@ add_library(xmap_merge STATIC
   src/merge/diff.cpp
   src/merge/fsck.cpp
   src/merge/revert.cpp
+  src/merge/matcher.cpp
   src/merge/merge.cpp
   src/merge/verify.cpp
   src/merge/fetch.cpp

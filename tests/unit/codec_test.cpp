@@ -150,17 +150,52 @@ TEST(Codec, TombstonesRoundTrip) {
   auto p = decode_tombstone(bytes_of(encode(plain)));
   ASSERT_TRUE(p.ok());
   EXPECT_EQ(*p, plain);
-  Tombstone sup{Uuid::random(rng), Tombstone::Supersession{Uuid::random(rng), {}, {}}};
+  Tombstone sup{Uuid::random(rng), Tombstone::Supersession{Uuid::random(rng), {}}};
   sup.superseded->pose.translation = Eigen::Vector3d(0.5, 0, 0);
-  Edge e;
-  e.to = Uuid::random(rng);
-  sup.superseded->edges.push_back(e);
   ASSERT_TRUE(canonicalize(sup).ok());
   auto s = decode_tombstone(bytes_of(encode(sup)));
   ASSERT_TRUE(s.ok()) << s.status().message();
   EXPECT_EQ(*s, sup);
-  Tombstone self{sup.id, Tombstone::Supersession{sup.id, {}, {}}};
+  Tombstone self{sup.id, Tombstone::Supersession{sup.id, {}}};
   EXPECT_FALSE(canonicalize(self).ok());
+}
+
+TEST(Codec, MatchListsAndPathMemoryRoundTrip) {
+  std::mt19937_64 rng(11);
+  MatchList list{Uuid::random(rng), {}};
+  for (int i = 0; i < 3; ++i) {
+    Match m{Uuid::random(rng), 0.25f * float(i + 1), uint32_t(40 + i), {}};
+    m.pose.translation = Eigen::Vector3d(i, -0.0, 2);
+    m.pose.rotation = Eigen::Quaterniond(-1, 0, 0, 0);  // canonicalised to +1
+    list.matches.push_back(m);
+  }
+  ASSERT_TRUE(canonicalize(list).ok());
+  std::string bytes = encode(list);
+  auto back = decode_matches(bytes_of(bytes));
+  ASSERT_TRUE(back.ok()) << back.status().message();
+  EXPECT_EQ(*back, list);
+  // Every single-byte corruption is refused or decodes to something that re-encodes exactly.
+  for (size_t i = 0; i < bytes.size(); ++i) {
+    std::string bad = bytes;
+    bad[i] = static_cast<char>(bad[i] ^ 0x40);
+    auto d = decode_matches(bytes_of(bad));
+    if (d.ok()) {
+      EXPECT_EQ(encode(*d), bad) << "byte " << i;
+    }
+  }
+  MatchList self{list.id, {Match{list.id, 0.5f, 20, {}}}};
+  EXPECT_FALSE(canonicalize(self).ok());
+  MatchList twice{list.id, {list.matches[0], list.matches[0]}};
+  EXPECT_FALSE(canonicalize(twice).ok());
+
+  PathMemory mem{Uuid::random(rng), {{"robot1", 3}, {"robot2", 9}}};
+  ASSERT_TRUE(canonicalize(mem).ok());
+  EXPECT_EQ(mem.total(), 12u);
+  auto m2 = decode_memory(bytes_of(encode(mem)));
+  ASSERT_TRUE(m2.ok()) << m2.status().message();
+  EXPECT_EQ(*m2, mem);
+  PathMemory zero{mem.id, {{"robot1", 0}}};
+  EXPECT_FALSE(canonicalize(zero).ok());
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include "test_util.h"
 #include "xmap/merge/fsck.h"
 #include "xmap/model/codec.h"
+#include "places.h"
 
 namespace xmap {
 namespace {
@@ -15,7 +16,8 @@ namespace {
 // trade needs no transport, and only the merge itself is under test.
 class Fleet {
  public:
-  Fleet(const std::string& path, size_t robots) : repo_(std::move(Repository::init(path, {}).value())) {
+  Fleet(const std::string& path, size_t robots, Choice choice = Choice::inliers)
+      : repo_(std::move(Repository::init(path, InitOptions{Format{1, 2, choice}, ""}).value())) {
     repo_.set_durable(false);
     Oid root = *repo_.head();
     for (size_t r = 0; r < robots; ++r) {
@@ -39,12 +41,19 @@ class Fleet {
                      }).ok());
     return out;
   }
-  Status trade(size_t into, size_t from) {
+  Status trade(size_t into, size_t from, MergePolicy policy = MergePolicy::union_) {
+    auto r = trade_result(into, from, policy);
+    return r.status();
+  }
+  Result<MergeResult> trade_result(size_t into, size_t from, MergePolicy policy) {
     Oid theirs = *on(from).head();
     MergeOptions o;
+    o.policy = policy;
     o.commit.agent = "robot" + std::to_string(into);
-    return merge_into_head(on(into), theirs, o).status();
+    return merge_into_head(on(into), theirs, o);
   }
+  // Copies robot `from`'s branch to robot `to`.
+  void clone(size_t to, size_t from) { EXPECT_TRUE(on(to).update_ref_for_test(branch(to), *on(from).head()).ok()); }
 
  private:
   Repository repo_;
@@ -53,6 +62,12 @@ class Fleet {
 PatchOptions opts(size_t robot) {
   PatchOptions o;
   o.agent = "robot" + std::to_string(robot);
+  return o;
+}
+
+MergeOptions union_options() {
+  MergeOptions o;
+  o.policy = MergePolicy::union_;
   return o;
 }
 
@@ -96,7 +111,7 @@ TEST(Merge, UnionIsSymmetricAndIdempotent) {
 
   // Idempotence: re-merging what is already in is a no-op, in both directions.
   Oid head2 = *fleet.on(2).head(), head3 = *fleet.on(3).head();
-  auto again = merge_into_head(fleet.on(2), *fleet.on(1).head(), MergeOptions{});
+  auto again = merge_into_head(fleet.on(2), *fleet.on(1).head(), union_options());
   ASSERT_TRUE(again.ok());
   EXPECT_EQ(again->kind, MergeResult::Kind::up_to_date);
   EXPECT_EQ(*fleet.on(2).head(), head2);
@@ -110,7 +125,7 @@ TEST(Merge, UnionIsSymmetricAndIdempotent) {
 // minus what was deleted. Seeds are printed on failure.
 TEST(Merge, ConvergesUnderRandomSchedules) {
   const char* env = std::getenv("XMAP_PROPERTY_SCHEDULES");
-  const int schedules = env ? std::atoi(env) : 300;
+  const int schedules = env ? std::atoi(env) : 1000;
   testing::TempDir d;
   for (int s = 0; s < schedules; ++s) {
     uint64_t seed = 1000 + uint64_t(s);
@@ -170,6 +185,245 @@ TEST(Merge, ConvergesUnderRandomSchedules) {
     for (const auto& pr : report->problems) ADD_FAILURE() << pr.id << " " << pr.object << ": " << pr.message;
     if (::testing::Test::HasFailure()) break;
   }
+}
+
+// ---- Γ_M ----
+
+void expect_clean(Repository& repo, const Oid& state) {
+  auto report = fsck_state(repo, state);
+  ASSERT_TRUE(report.ok()) << report.status().message();
+  for (const auto& pr : report->problems) ADD_FAILURE() << pr.id << " " << pr.object << ": " << pr.message;
+}
+
+TEST(Matcher, AcceptsViewsOfOnePlaceAndRecoversTheirPose) {
+  std::mt19937_64 rng(5);
+  testing::Place place = testing::make_place(rng, 600);
+  Pose ta, tb;
+  Node a = testing::make_view(rng, place, {}, "robot1", &ta);
+  Node b = testing::make_view(rng, place, {.offset = 50}, "robot2", &tb);
+  DescriptorMatcherParams p;
+  auto ab = verify_pair(a, b, p);
+  ASSERT_TRUE(ab.has_value());
+  auto ba = verify_pair(b, a, p);
+  ASSERT_TRUE(ba.has_value());
+  // One verdict for the pair, bit for bit, whichever way round it is asked.
+  EXPECT_EQ(ab->score, ba->score);
+  EXPECT_EQ(ab->inliers, ba->inliers);
+  EXPECT_EQ(ab->pose, ba->pose);
+  EXPECT_GT(ab->inliers, 300u);
+  // The pose is the greater id's in the smaller's frame: compare with ground truth.
+  const Pose& t_small = a.id < b.id ? ta : tb;
+  const Pose& t_great = a.id < b.id ? tb : ta;
+  Pose truth = compose(inverse(t_small), t_great);
+  EXPECT_LT((ab->pose.translation - truth.translation).norm(), 0.02);
+  EXPECT_LT(ab->pose.rotation.angularDistance(truth.rotation), 0.005);
+
+  // Another place, or a view that shares too little of the strip, is refused.
+  testing::Place elsewhere = testing::make_place(rng, 600);
+  Node c = testing::make_view(rng, elsewhere, {}, "robot2");
+  EXPECT_FALSE(verify_pair(a, c, p).has_value());
+  Node d = testing::make_view(rng, place, {.features = 500, .offset = 490}, "robot2");
+  EXPECT_FALSE(verify_pair(a, d, p).has_value());
+
+  // The indexed matcher finds the pairs verify_pair accepts, and only those.
+  auto matcher = make_descriptor_matcher(p);
+  std::vector<Node> left{a, c}, right{b, d};
+  MatcherStats st;
+  auto pairs = matcher->match(left, right, &st);
+  ASSERT_TRUE(pairs.ok());
+  ASSERT_EQ(pairs->size(), 1u);
+  EXPECT_EQ((*pairs)[0].a, 0u);
+  EXPECT_EQ((*pairs)[0].b, 0u);
+}
+
+// Two robots map the same three places; Γ_M keeps one node of each place, the one γ ranks
+// higher, and merging either way gives one state.
+TEST(Merge, MatchSupersedesTheLesserViewOfEachPlace) {
+  testing::TempDir d;
+  Fleet fleet(d.path() + "/r", 4);
+  std::mt19937_64 rng(8);
+  std::vector<testing::Place> places;
+  for (int i = 0; i < 3; ++i) places.push_back(testing::make_place(rng, 500));
+  std::vector<Node> views[2];
+  for (size_t r = 0; r < 2; ++r) {
+    PatchInput p;
+    for (size_t i = 0; i < places.size(); ++i) {
+      Node n = testing::make_view(rng, places[i], {.inliers = double(100 + 10 * r + i)}, "robot" + std::to_string(r));
+      if (i) n.edges.push_back(Edge{views[r].back().id, EdgeKind::odometry, {}, std::nullopt});
+      ASSERT_TRUE(canonicalize(n).ok());
+      views[r].push_back(n);
+      p.inserts.push_back({n, i + 1});
+    }
+    ASSERT_TRUE(record_patch(fleet.on(r), p, "in", opts(r)).ok());
+  }
+  fleet.clone(2, 0);
+  fleet.clone(3, 1);
+  auto m = fleet.trade_result(2, 1, MergePolicy::match);
+  ASSERT_TRUE(m.ok()) << m.status().message();
+  EXPECT_EQ(m->stats.matched, 3u);
+  EXPECT_EQ(m->stats.superseded, 3u);
+  ASSERT_TRUE(fleet.trade(3, 0, MergePolicy::match).ok());
+  EXPECT_EQ(fleet.state(2), fleet.state(3));
+  // robot1's views have more VO inliers: they survive; robot0's are superseded by them.
+  std::set<Uuid> expected;
+  for (const Node& n : views[1]) expected.insert(n.id);
+  EXPECT_EQ(fleet.live(2), expected);
+  for (size_t i = 0; i < views[0].size(); ++i) {
+    auto tomb = fleet.on(2).entry(fleet.state(2), EntryKind::tombstone, views[0][i].id);
+    ASSERT_TRUE(tomb.ok() && tomb->has_value());
+    auto t = fleet.on(2).read_tombstone(**tomb);
+    ASSERT_TRUE(t.ok() && t->superseded);
+    EXPECT_EQ(t->superseded->by, views[1][i].id);
+  }
+  expect_clean(fleet.on(2), fleet.state(2));
+  // The merge commit records its decisions.
+  auto commit = fleet.on(2).read_commit(*fleet.on(2).head());
+  ASSERT_TRUE(commit.ok());
+  RecordedMerge rec = parse_merge_message(commit->message);
+  EXPECT_EQ(rec.matches.size(), 3u);
+  EXPECT_EQ(rec.decisions.size(), 3u);
+  EXPECT_EQ(commit->trailer("Xmap-Policy"), "match");
+  // Idempotence: merging again changes nothing.
+  auto again = fleet.trade_result(2, 3, MergePolicy::match);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(fleet.state(2), fleet.state(3));
+}
+
+// Randomised commutation verification under Γ_M: robots view random windows of a few places
+// (so matches are not transitive), delete now and then, and trade at random with some trades
+// dropped. Once all have traded, every robot holds one state, fsck (which re-checks the rule)
+// is clean, and no place that was viewed by a node nobody deleted is left without a live node.
+void run_match_schedules(Choice choice, int schedules, uint64_t first_seed) {
+  testing::TempDir d;
+  size_t superseded_total = 0, revived_total = 0;
+  for (int s = 0; s < schedules; ++s) {
+    uint64_t seed = first_seed + uint64_t(s);
+    SCOPED_TRACE("seed " + std::to_string(seed) + " choice " + choice_name(choice));
+    std::mt19937_64 rng(seed);
+    size_t robots = 2 + rng() % 3;
+    Fleet fleet(d.path() + "/f" + std::to_string(s), robots, choice);
+    std::vector<testing::Place> places;
+    for (int i = 0; i < 3; ++i) places.push_back(testing::make_place(rng, 900));
+    std::map<Uuid, size_t> place_of;
+    std::set<Uuid> deleted;
+    for (int step = 0; step < 14; ++step) {
+      size_t r = rng() % robots;
+      if (rng() % 3 == 0) {
+        size_t other = rng() % robots;
+        if (other != r && rng() % 5) {
+          auto t = fleet.trade(r, other, MergePolicy::match);
+          ASSERT_TRUE(t.ok()) << t.message();
+        }
+        continue;
+      }
+      PatchInput p;
+      size_t line = 0;
+      std::set<Uuid> live = fleet.live(r);
+      if (!live.empty() && rng() % 4 == 0) {
+        auto it = live.begin();
+        std::advance(it, rng() % live.size());
+        p.deletes.push_back({*it, ++line});
+        deleted.insert(*it);
+      } else if (!live.empty() && choice == Choice::memory && rng() % 2) {
+        auto it = live.begin();
+        std::advance(it, rng() % live.size());
+        p.visits.push_back({*it, 1 + rng() % 5, ++line});
+      }
+      for (int k = int(rng() % 2); k >= 0; --k) {
+        size_t place = rng() % places.size();
+        testing::ViewOptions o;
+        o.features = 300;
+        o.offset = rng() % 600;
+        o.inliers = double(rng() % 4);  // ties are common: the UUID decides them
+        Node n = testing::make_view(rng, places[place], o, "robot" + std::to_string(r));
+        ASSERT_TRUE(canonicalize(n).ok());
+        place_of[n.id] = place;
+        p.inserts.push_back({n, ++line});
+      }
+      auto rec = record_patch(fleet.on(r), p, "in", opts(r));
+      ASSERT_TRUE(rec.ok()) << rec.status().message();
+    }
+    for (int round = 0; round < 2; ++round) {
+      std::vector<std::pair<size_t, size_t>> pairs;
+      for (size_t a = 0; a < robots; ++a)
+        for (size_t b = 0; b < robots; ++b)
+          if (a != b) pairs.emplace_back(a, b);
+      std::shuffle(pairs.begin(), pairs.end(), rng);
+      for (auto [a, b] : pairs) {
+        auto t = fleet.trade_result(a, b, MergePolicy::match);
+        ASSERT_TRUE(t.ok()) << t.status().message();
+        superseded_total += t->stats.superseded;
+        revived_total += t->stats.revived;
+      }
+    }
+    for (size_t r = 0; r < robots; ++r) EXPECT_EQ(fleet.state(r), fleet.state(0)) << "robot " << r;
+    expect_clean(fleet.on(0), fleet.state(0));
+    std::set<size_t> covered, viewed;
+    for (const auto& [id, place] : place_of)
+      if (!deleted.count(id)) viewed.insert(place);
+    for (const Uuid& id : fleet.live(0)) covered.insert(place_of.at(id));
+    EXPECT_EQ(covered, viewed);
+    if (::testing::Test::HasFailure()) break;
+  }
+  // Not vacuous: the schedules made the matcher supersede nodes, and (with deletions and
+  // path memory) bring some back.
+  EXPECT_GT(superseded_total, size_t(schedules));
+  EXPECT_GT(revived_total, 0u);
+  std::printf("%d schedules: %zu supersessions, %zu revivals in the final trades\n", schedules, superseded_total,
+              revived_total);
+}
+
+int match_schedules() {
+  const char* env = std::getenv("XMAP_PROPERTY_SCHEDULES");
+  return env ? std::max(1, std::atoi(env) / 10) : 100;
+}
+
+TEST(Merge, MatchConvergesUnderRandomSchedules) { run_match_schedules(Choice::inliers, match_schedules(), 5000); }
+
+TEST(Merge, MatchConvergesWithPathMemory) { run_match_schedules(Choice::memory, match_schedules(), 7000); }
+
+// Path memory grows after insertion, so two robots can rank a pair in opposite directions:
+// each keeps its own view live. Once they trade, the per-agent counters join and both agree
+// on one survivor, the one visited more in total.
+TEST(Merge, PathMemoryResolvesOppositeDecisionsToOneSurvivor) {
+  testing::TempDir d;
+  Fleet fleet(d.path() + "/r", 2, Choice::memory);
+  std::mt19937_64 rng(13);
+  testing::Place place = testing::make_place(rng, 500);
+  Node a = testing::make_view(rng, place, {}, "robot0");
+  Node b = testing::make_view(rng, place, {}, "robot1");
+  PatchInput pa, pb;
+  pa.inserts = {{a, 1}};
+  pb.inserts = {{b, 1}};
+  ASSERT_TRUE(record_patch(fleet.on(0), pa, "in", opts(0)).ok());
+  ASSERT_TRUE(record_patch(fleet.on(1), pb, "in", opts(1)).ok());
+  ASSERT_TRUE(fleet.trade(0, 1, MergePolicy::match).ok());
+  ASSERT_TRUE(fleet.trade(1, 0, MergePolicy::match).ok());
+  ASSERT_EQ(fleet.state(0), fleet.state(1));
+  ASSERT_EQ(fleet.live(0).size(), 1u);
+  // Each robot now localises against its own view: robot0 visits a 3 times, robot1 visits b
+  // 5 times. Each, alone, decides the pair its own way.
+  PatchInput va, vb;
+  va.visits = {{a.id, 3, 1}};
+  vb.visits = {{b.id, 5, 1}};
+  ASSERT_TRUE(record_patch(fleet.on(0), va, "in", opts(0)).ok());
+  ASSERT_TRUE(record_patch(fleet.on(1), vb, "in", opts(1)).ok());
+  EXPECT_EQ(fleet.live(0), std::set<Uuid>{a.id});
+  EXPECT_EQ(fleet.live(1), std::set<Uuid>{b.id});
+  // They trade: one survivor, b (5 visits against 3), on both, whichever way round.
+  ASSERT_TRUE(fleet.trade(0, 1, MergePolicy::match).ok());
+  ASSERT_TRUE(fleet.trade(1, 0, MergePolicy::match).ok());
+  EXPECT_EQ(fleet.state(0), fleet.state(1));
+  EXPECT_EQ(fleet.live(0), std::set<Uuid>{b.id});
+  expect_clean(fleet.on(0), fleet.state(0));
+  // More visits to a by robot1 tip the balance back, and the merge follows.
+  PatchInput va2;
+  va2.visits = {{a.id, 4, 1}};
+  ASSERT_TRUE(record_patch(fleet.on(1), va2, "in", opts(1)).ok());
+  EXPECT_EQ(fleet.live(1), std::set<Uuid>{a.id});  // 3 + 4 = 7 > 5
+  ASSERT_TRUE(fleet.trade(0, 1, MergePolicy::match).ok());
+  EXPECT_EQ(fleet.state(0), fleet.state(1));
+  expect_clean(fleet.on(1), fleet.state(1));
 }
 
 }  // namespace

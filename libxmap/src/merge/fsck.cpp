@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <numeric>
+#include <map>
 #include <unordered_map>
 
 #include "xmap/model/codec.h"
+#include "xmap/storage/derive.h"
 
 namespace xmap {
 namespace {
@@ -68,7 +70,8 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
   const Format& format = repo.format();
 
   XMAP_ASSIGN(auto root, repo.list_tree(state));
-  std::optional<Oid> format_blob, summary_blob, nodes_tree, tombs_tree;
+  std::optional<Oid> format_blob, summary_blob;
+  std::map<EntryKind, Oid> dirs;
   for (const auto& e : root) {
     auto expect = [&](uint32_t mode, std::optional<Oid>& slot) {
       if (e.mode != mode) check.problem("bad-mode", e.name, fmt::format("mode {:o}", e.mode));
@@ -76,9 +79,11 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
     };
     if (e.name == "format") expect(kBlob, format_blob);
     else if (e.name == "summary") expect(kBlob, summary_blob);
-    else if (e.name == "nodes") expect(kTree, nodes_tree);
-    else if (e.name == "tombstones") expect(kTree, tombs_tree);
-    else check.problem("bad-path", e.name, "not part of an xmap state");
+    else if (auto kind = entry_kind_of_dir(e.name)) {
+      std::optional<Oid> slot;
+      expect(kTree, slot);
+      if (slot) dirs[*kind] = *slot;
+    } else check.problem("bad-path", e.name, "not part of an xmap state");
   }
   if (!format_blob) {
     check.problem("bad-format", "format", "missing");
@@ -98,9 +103,15 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
     else stored = *s;
   }
 
-  std::vector<std::pair<Uuid, Oid>> node_leaves, tomb_leaves;
-  if (nodes_tree) XMAP_TRY(check.walk(*nodes_tree, format.fanout, "nodes/", EntryKind::node, node_leaves));
-  if (tombs_tree) XMAP_TRY(check.walk(*tombs_tree, format.fanout, "tombstones/", EntryKind::tombstone, tomb_leaves));
+  std::map<EntryKind, std::vector<std::pair<Uuid, Oid>>> leaves;
+  for (const auto& [kind, tree] : dirs)
+    XMAP_TRY(check.walk(tree, format.fanout, std::string(entry_dir(kind)) + "/", kind, leaves[kind]));
+  const auto& node_leaves = leaves[EntryKind::node];
+  const auto& tomb_leaves = leaves[EntryKind::tombstone];
+  auto decode_problem = [](const Status& s, const char* otherwise) {
+    return s.message().rfind("bad pose: ", 0) == 0 ? "bad-pose" : otherwise;
+  };
+  std::unordered_map<Uuid, double, UuidHash> value;  // γ of every node with content
 
   Summary counted;
   std::unordered_map<Uuid, size_t, UuidHash> index;  // live node -> position
@@ -122,6 +133,7 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
     }
     counted.nodes += 1;
     counted.edges += node->edges.size();
+    value[id] = intrinsic_value(*node, format.choice);
     std::vector<Uuid> targets;
     for (const Edge& e : node->edges) targets.push_back(e.to);
     index.emplace(id, nodes.size());
@@ -147,6 +159,102 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
     }
     if (index.count(id)) check.problem("live-and-tombstoned", path, "the node is also live");
     tombs.emplace(id, std::move(*t));
+  }
+
+  // Superseded content: one per supersession record, never live.
+  std::unordered_map<Uuid, std::vector<Uuid>, UuidHash> sup_edges;  // out-edges of superseded nodes
+  for (const auto& [id, blob] : leaves[EntryKind::superseded]) {
+    std::string path = entry_path(format, EntryKind::superseded, id);
+    XMAP_ASSIGN(std::string data, repo.read_blob(blob));
+    auto node = decode_node(std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size()));
+    if (!node.ok()) {
+      check.problem(decode_problem(node.status(), "bad-blob"), path, node.status().message());
+      continue;
+    }
+    if (encode(*node) != data) check.problem("noncanonical-blob", path, "re-encoding gives other bytes");
+    if (node->id != id) {
+      check.problem("path-mismatch", path, fmt::format("blob holds node {}", node->id.to_string()));
+      continue;
+    }
+    if (index.count(id)) check.problem("live-and-tombstoned", path, "the node is also live");
+    auto t = tombs.find(id);
+    if (t == tombs.end() || !t->second.superseded)
+      check.problem("bad-superseded", path, "superseded content without a supersession record");
+    value[id] = intrinsic_value(*node, format.choice);
+    auto& out = sup_edges[id];
+    for (const Edge& e : node->edges) out.push_back(e.to);
+  }
+  for (const auto& [id, t] : tombs) {
+    bool has_content = sup_edges.count(id) > 0;
+    if (t.superseded && !has_content)
+      check.problem("bad-tombstone", entry_path(format, EntryKind::tombstone, id),
+                    "superseded, but superseded/ does not hold the node's content");
+  }
+
+  // Path memory: of nodes whose content the state holds.
+  std::unordered_map<Uuid, uint64_t, UuidHash> visits;
+  for (const auto& [id, blob] : leaves[EntryKind::memory]) {
+    std::string path = entry_path(format, EntryKind::memory, id);
+    XMAP_ASSIGN(std::string data, repo.read_blob(blob));
+    auto m = decode_memory(std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size()));
+    if (!m.ok()) { check.problem("bad-memory", path, m.status().message()); continue; }
+    if (encode(*m) != data) check.problem("noncanonical-blob", path, "re-encoding gives other bytes");
+    if (m->id != id) { check.problem("path-mismatch", path, fmt::format("blob is for {}", m->id.to_string())); continue; }
+    if (!value.count(id)) check.problem("bad-memory", path, "path memory of a node whose content the state does not hold");
+    visits[id] = m->total();
+  }
+  if (format.choice == Choice::memory)
+    for (auto& [id, v] : value) v = visits.count(id) ? double(visits[id]) : 0.0;
+
+  // Matches: symmetric, between nodes whose content the state holds.
+  std::unordered_map<Uuid, MatchList, UuidHash> lists;
+  for (const auto& [id, blob] : leaves[EntryKind::matches]) {
+    std::string path = entry_path(format, EntryKind::matches, id);
+    XMAP_ASSIGN(std::string data, repo.read_blob(blob));
+    auto m = decode_matches(std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size()));
+    if (!m.ok()) { check.problem(decode_problem(m.status(), "bad-matches"), path, m.status().message()); continue; }
+    if (encode(*m) != data) check.problem("noncanonical-blob", path, "re-encoding gives other bytes");
+    if (m->id != id) { check.problem("path-mismatch", path, fmt::format("blob is for {}", m->id.to_string())); continue; }
+    lists.emplace(id, std::move(*m));
+  }
+  for (const auto& [id, list] : lists) {
+    std::string path = entry_path(format, EntryKind::matches, id);
+    if (!value.count(id)) check.problem("bad-matches", path, "matches of a node whose content the state does not hold");
+    for (const Match& m : list.matches) {
+      if (!value.count(m.other)) {
+        check.problem("bad-matches", path, fmt::format("match with {}, whose content the state does not hold", m.other.to_string()));
+        continue;
+      }
+      auto back = lists.find(m.other);
+      bool mutual = back != lists.end() &&
+                    std::any_of(back->second.matches.begin(), back->second.matches.end(),
+                                [&](const Match& x) { return x.other == id; });
+      if (!mutual) check.problem("asymmetric-match", path, fmt::format("{} does not list this node", m.other.to_string()));
+    }
+  }
+
+  // The Γ_M rule (derive.h): n is superseded iff a node it matches ranks higher, and its record
+  // names the highest. A state that says otherwise did not come from the rule.
+  auto rank = [&](const Uuid& id) { return std::make_pair(value[id], id); };
+  for (const auto& [id, v] : value) {
+    auto t = tombs.find(id);
+    if (t != tombs.end() && !t->second.superseded) continue;
+    std::optional<std::pair<double, Uuid>> best;
+    if (auto l = lists.find(id); l != lists.end())
+      for (const Match& m : l->second.matches) {
+        if (!value.count(m.other)) continue;
+        auto r = rank(m.other);
+        if (r > rank(id) && (!best || r > *best)) best = r;
+      }
+    bool superseded = t != tombs.end();
+    std::string path = entry_path(format, superseded ? EntryKind::tombstone : EntryKind::node, id);
+    if (best && !superseded)
+      check.problem("wrong-survivor", path, fmt::format("live, but it matches {}, which γ ranks higher", best->second.to_string()));
+    else if (!best && superseded)
+      check.problem("wrong-survivor", path, "superseded, but no node it matches ranks higher");
+    else if (best && superseded && t->second.superseded->by != best->second)
+      check.problem("wrong-survivor", path, fmt::format("superseded by {}, but γ ranks {} highest",
+                                                        t->second.superseded->by.to_string(), best->second.to_string()));
   }
 
   // Every supersession chain ends at a live node, without cycles. Resolves an id to the live
@@ -188,6 +296,20 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
         continue;
       }
       if (auto now = resolve(to)) uf.unite(i, index[*now]);
+    }
+  }
+  // n+ keeps connectivity with every neighbour of n-: the live map re-attaches n-'s out-edges
+  // to the node its chain ends at.
+  for (const auto& [id, targets] : sup_edges) {
+    auto from = resolve(id);
+    if (!from) continue;  // a broken chain, reported above
+    for (const Uuid& to : targets) {
+      if (!index.count(to) && !tombs.count(to)) {
+        check.problem("dangling-edge", entry_path(format, EntryKind::superseded, id),
+                      fmt::format("edge to {}, which is neither live nor tombstoned", to.to_string()));
+        continue;
+      }
+      if (auto now = resolve(to)) uf.unite(index[*from], index[*now]);
     }
   }
   for (size_t i = 0; i < nodes.size(); ++i)

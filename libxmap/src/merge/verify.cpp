@@ -1,6 +1,7 @@
 #include "xmap/merge/verify.h"
 
 #include <algorithm>
+#include <map>
 
 #include "xmap/model/codec.h"
 #include "xmap/storage/patch.h"
@@ -67,26 +68,73 @@ class Verifier {
       if (size > limits_.max_blob) return fail(n.path, n.blob, fmt::format("{} bytes, over the limit of {}", size, limits_.max_blob));
       XMAP_ASSIGN(std::string data, view_.read_blob(n.blob));
       std::span bytes(reinterpret_cast<const uint8_t*>(data.data()), data.size());
-      std::vector<Uuid> targets;
-      EntryKind other = n.kind == EntryKind::node ? EntryKind::tombstone : EntryKind::node;
-      if (n.kind == EntryKind::node) {
-        auto node = decode_node(bytes);
-        if (!node.ok()) return fail(n.path, n.blob, node.status().message());
-        if (node->id != n.id) return fail(n.path, n.blob, fmt::format("the blob holds node {}", node->id.to_string()));
-        for (const Edge& e : node->edges) targets.push_back(e.to);
-      } else {
-        auto t = decode_tombstone(bytes);
-        if (!t.ok()) return fail(n.path, n.blob, t.status().message());
-        if (t->id != n.id) return fail(n.path, n.blob, fmt::format("the tombstone is for {}", t->id.to_string()));
-        if (t->superseded) targets.push_back(t->superseded->by);
+      std::vector<Uuid> targets;   // ids the state must know (live or tombstoned)
+      std::vector<Uuid> contents;  // ids whose content the state must hold
+      std::vector<EntryKind> absent;  // entries of n.id that must not exist
+      std::optional<EntryKind> present;  // an entry of n.id that must exist
+      auto check_id = [&](const Uuid& id) -> Status {
+        if (id != n.id) return fail(n.path, n.blob, fmt::format("the blob is for {}", id.to_string()));
+        return Status::Ok();
+      };
+      switch (n.kind) {
+        case EntryKind::node:
+        case EntryKind::superseded: {
+          auto node = decode_node(bytes);
+          if (!node.ok()) return fail(n.path, n.blob, node.status().message());
+          XMAP_TRY(check_id(node->id));
+          for (const Edge& e : node->edges) targets.push_back(e.to);
+          if (n.kind == EntryKind::node) absent = {EntryKind::tombstone, EntryKind::superseded};
+          else { absent = {EntryKind::node}; present = EntryKind::tombstone; }
+          break;
+        }
+        case EntryKind::tombstone: {
+          auto t = decode_tombstone(bytes);
+          if (!t.ok()) return fail(n.path, n.blob, t.status().message());
+          XMAP_TRY(check_id(t->id));
+          absent = {EntryKind::node};
+          if (t->superseded) {
+            targets.push_back(t->superseded->by);
+            present = EntryKind::superseded;
+          } else {
+            absent.push_back(EntryKind::superseded);
+          }
+          break;
+        }
+        case EntryKind::matches: {
+          auto m = decode_matches(bytes);
+          if (!m.ok()) return fail(n.path, n.blob, m.status().message());
+          XMAP_TRY(check_id(m->id));
+          contents.push_back(n.id);
+          for (const Match& x : m->matches) contents.push_back(x.other);
+          break;
+        }
+        case EntryKind::memory: {
+          auto m = decode_memory(bytes);
+          if (!m.ok()) return fail(n.path, n.blob, m.status().message());
+          XMAP_TRY(check_id(m->id));
+          contents.push_back(n.id);
+          break;
+        }
       }
-      XMAP_ASSIGN(auto twin, view_.entry(state, other, n.id));
-      if (twin) return fail(n.path, n.blob, "the node is both live and tombstoned");
+      for (EntryKind k : absent) {
+        XMAP_ASSIGN(auto twin, view_.entry(state, k, n.id));
+        if (twin) return fail(n.path, n.blob, fmt::format("the node also has an entry in {}/", entry_dir(k)));
+      }
+      if (present) {
+        XMAP_ASSIGN(auto twin, view_.entry(state, *present, n.id));
+        if (!twin) return fail(n.path, n.blob, fmt::format("the node has no entry in {}/", entry_dir(*present)));
+      }
       for (const Uuid& to : targets) {
         XMAP_ASSIGN(auto live, view_.entry(state, EntryKind::node, to));
         if (live) continue;
         XMAP_ASSIGN(auto tomb, view_.entry(state, EntryKind::tombstone, to));
         if (!tomb) return fail(n.path, n.blob, fmt::format("refers to {}, which the state does not hold", to.to_string()));
+      }
+      for (const Uuid& id : contents) {
+        XMAP_ASSIGN(auto live, view_.entry(state, EntryKind::node, id));
+        if (live) continue;
+        XMAP_ASSIGN(auto sup, view_.entry(state, EntryKind::superseded, id));
+        if (!sup) return fail(n.path, n.blob, fmt::format("refers to {}, whose content the state does not hold", id.to_string()));
       }
       verified_.insert(n.blob.hex());
     }
@@ -111,7 +159,8 @@ Status verify_commit(const Repository& view, const Oid& commit, const Format& ou
   Verifier v(view, commit, trusted, verified, limits);
   const Oid& state = info.tree;
   XMAP_ASSIGN(auto root, view.list_tree(state));
-  std::optional<Oid> format_blob, summary_blob, nodes, tombs;
+  std::optional<Oid> format_blob, summary_blob;
+  std::map<EntryKind, Oid> dirs;
   for (size_t i = 0; i < root.size(); ++i) {
     const auto& e = root[i];
     if (i && !git_before(root[i - 1], e)) return v.fail(e.name, state, "tree entries are unsorted or duplicated");
@@ -122,17 +171,18 @@ Status verify_commit(const Repository& view, const Oid& commit, const Format& ou
     };
     if (e.name == "format") XMAP_TRY(want(kBlob, format_blob));
     else if (e.name == "summary") XMAP_TRY(want(kBlob, summary_blob));
-    else if (e.name == "nodes") XMAP_TRY(want(kTree, nodes));
-    else if (e.name == "tombstones") XMAP_TRY(want(kTree, tombs));
-    else return v.fail(e.name, e.id, "not part of an xmap state");
+    else if (auto kind = entry_kind_of_dir(e.name)) {
+      std::optional<Oid> slot;
+      XMAP_TRY(want(kTree, slot));
+      dirs[*kind] = *slot;
+    } else return v.fail(e.name, e.id, "not part of an xmap state");
   }
   if (!format_blob || !summary_blob) return v.fail("", state, "the state has no format or summary");
   XMAP_ASSIGN(size_t fsize, view.object_size(*format_blob));
   if (fsize > 4096) return v.fail("format", *format_blob, "oversized format file");
   XMAP_ASSIGN(std::string format_text, view.read_blob(*format_blob));
   if (format_text != ours.serialize()) return v.fail("format", *format_blob, "another format than this repository's");
-  if (nodes) XMAP_TRY(v.tree(*nodes, ours.fanout, EntryKind::node, "nodes/"));
-  if (tombs) XMAP_TRY(v.tree(*tombs, ours.fanout, EntryKind::tombstone, "tombstones/"));
+  for (const auto& [kind, tree] : dirs) XMAP_TRY(v.tree(tree, ours.fanout, kind, std::string(entry_dir(kind)) + "/"));
   XMAP_TRY(v.blobs(state));
 
   // The summary adds up: the first parent's (or nothing), plus what changed.
@@ -148,14 +198,11 @@ Status verify_commit(const Repository& view, const Oid& commit, const Format& ou
     XMAP_ASSIGN(expect, view.summary(parent.tree));
     XMAP_TRY(view.diff_states(parent.tree, state, changes));
   } else {
-    XMAP_TRY(view.for_each(state, EntryKind::node, [&](const Uuid& id, const Oid& b) {
-      changes.push_back({EntryKind::node, id, std::nullopt, b});
-      return Status::Ok();
-    }));
-    XMAP_TRY(view.for_each(state, EntryKind::tombstone, [&](const Uuid& id, const Oid& b) {
-      changes.push_back({EntryKind::tombstone, id, std::nullopt, b});
-      return Status::Ok();
-    }));
+    for (EntryKind kind : {EntryKind::node, EntryKind::tombstone})
+      XMAP_TRY(view.for_each(state, kind, [&](const Uuid& id, const Oid& b) {
+        changes.push_back({kind, id, std::nullopt, b});
+        return Status::Ok();
+      }));
   }
   for (const RawChange& c : changes) {
     if (c.old_blob) XMAP_TRY(account(view, c.kind, *c.old_blob, -1, expect));

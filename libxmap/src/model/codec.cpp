@@ -11,6 +11,10 @@ namespace {
 
 constexpr uint8_t kNodeMagic[4] = {'X', 'M', 'N', 1};
 constexpr uint8_t kTombMagic[4] = {'X', 'M', 'T', 1};
+constexpr uint8_t kMatchMagic[4] = {'X', 'M', 'M', 1};
+constexpr uint8_t kMemoryMagic[4] = {'X', 'M', 'C', 1};
+constexpr size_t kMaxMatches = 1u << 16;
+constexpr size_t kMaxVisitors = 1u << 12;
 
 bool finite_nonneg_zero(double v) { return std::isfinite(v) && !(v == 0 && std::signbit(v)); }
 bool finite_nonneg_zero(float v) { return std::isfinite(v) && !(v == 0 && std::signbit(v)); }
@@ -280,8 +284,49 @@ Status canonicalize(Node& n) {
 Status canonicalize(Tombstone& t) {
   if (!t.superseded) return Status::Ok();
   if (t.superseded->by == t.id) return Error(Code::invalid, "node superseded by itself");
-  XMAP_TRY(canonicalize_pose(t.superseded->pose).with_context("supersession: "));
-  return canonicalize_edges(t.superseded->edges, t.id);
+  return canonicalize_pose(t.superseded->pose).with_context("supersession: ");
+}
+
+Status canonicalize(MatchList& m) {
+  if (m.matches.empty()) return Error(Code::invalid, "empty match list");
+  if (m.matches.size() > kMaxMatches) return Error(Code::invalid, "more than {} matches", kMaxMatches);
+  for (Match& x : m.matches) {
+    if (x.other == m.id) return Error(Code::invalid, "node matched with itself");
+    XMAP_TRY(fix_real(x.score, "match score"));
+    if (x.score < 0 || x.score > 1) return Error(Code::invalid, "match score {} outside [0, 1]", x.score);
+    XMAP_TRY(canonicalize_pose(x.pose).with_context("match pose: "));
+  }
+  std::sort(m.matches.begin(), m.matches.end(), [](const Match& a, const Match& b) { return a.other < b.other; });
+  for (size_t i = 1; i < m.matches.size(); ++i)
+    if (m.matches[i].other == m.matches[i - 1].other)
+      return Error(Code::invalid, "two matches with {}", m.matches[i].other.to_string());
+  return Status::Ok();
+}
+
+Status canonicalize(PathMemory& m) {
+  if (m.visits.empty()) return Error(Code::invalid, "empty path memory");
+  if (m.visits.size() > kMaxVisitors) return Error(Code::invalid, "more than {} agents in path memory", kMaxVisitors);
+  for (const auto& [agent, n] : m.visits) {
+    if (!valid_agent_name(agent)) return Error(Code::invalid, "bad agent name '{}' in path memory", agent);
+    if (n == 0) return Error(Code::invalid, "zero visit count for agent '{}'", agent);
+  }
+  return Status::Ok();
+}
+
+Pose inverse(const Pose& p) {
+  Pose out;
+  out.rotation = p.rotation.conjugate();
+  out.translation = -(out.rotation * p.translation);
+  (void)canonicalize_pose(out);
+  return out;
+}
+
+Pose compose(const Pose& a, const Pose& b) {
+  Pose out;
+  out.rotation = (a.rotation * b.rotation).normalized();
+  out.translation = a.rotation * b.translation + a.translation;
+  (void)canonicalize_pose(out);
+  return out;
 }
 
 void encode_to(const Node& n, std::string& out) {
@@ -333,7 +378,34 @@ std::string encode(const Tombstone& t) {
   if (t.superseded) {
     w.uuid(t.superseded->by);
     w.pose(t.superseded->pose);
-    w.edges(t.superseded->edges);
+  }
+  return out;
+}
+
+std::string encode(const MatchList& m) {
+  std::string out;
+  Writer w{out};
+  w.bytes(kMatchMagic, 4);
+  w.uuid(m.id);
+  w.le(static_cast<uint32_t>(m.matches.size()));
+  for (const Match& x : m.matches) {
+    w.uuid(x.other);
+    w.le(x.score);
+    w.le(x.inliers);
+    w.pose(x.pose);
+  }
+  return out;
+}
+
+std::string encode(const PathMemory& m) {
+  std::string out;
+  Writer w{out};
+  w.bytes(kMemoryMagic, 4);
+  w.uuid(m.id);
+  w.le(static_cast<uint32_t>(m.visits.size()));
+  for (const auto& [agent, n] : m.visits) {
+    w.str8(agent);
+    w.le(n);
   }
   return out;
 }
@@ -428,12 +500,65 @@ Result<Tombstone> decode_tombstone(std::span<const uint8_t> bytes) {
     s.by = r.uuid("superseded by");
     if (r.error.empty() && s.by == t.id) r.fail("node superseded by itself");
     s.pose = r.pose();
-    s.edges = r.edges(t.id);
     t.superseded = std::move(s);
   }
   if (r.error.empty() && r.pos != bytes.size()) r.fail("trailing bytes");
   if (!r.error.empty()) return Status(Code::corruption, r.error);
   return t;
+}
+
+Result<MatchList> decode_matches(std::span<const uint8_t> bytes) {
+  if (bytes.size() > kMaxNodeBlob) return Error(Code::corruption, "match list of {} bytes exceeds the limit", bytes.size());
+  Reader r{bytes, 0, {}};
+  uint8_t magic[4];
+  r.bytes(magic, 4, "magic");
+  if (r.error.empty() && std::memcmp(magic, kMatchMagic, 4) != 0) r.fail("not a version-1 match list");
+  MatchList m;
+  m.id = r.uuid("id");
+  uint32_t n = r.le<uint32_t>("match count");
+  if (r.error.empty() && (n == 0 || n > kMaxMatches || n > (bytes.size() - r.pos) / 80))
+    r.fail("bad match count");
+  for (uint32_t i = 0; i < n && r.error.empty(); ++i) {
+    Match x;
+    x.other = r.uuid("match");
+    x.score = r.real32("match score");
+    if (r.error.empty() && (x.score < 0 || x.score > 1)) r.fail("match score outside [0, 1]");
+    x.inliers = r.le<uint32_t>("match inliers");
+    x.pose = r.pose();
+    if (r.error.empty() && x.other == m.id) r.fail("node matched with itself");
+    if (r.error.empty() && !m.matches.empty() && !(m.matches.back().other < x.other))
+      r.fail("matches are not strictly sorted");
+    m.matches.push_back(x);
+  }
+  if (r.error.empty() && r.pos != bytes.size()) r.fail("trailing bytes");
+  if (!r.error.empty()) return Status(Code::corruption, r.error);
+  return m;
+}
+
+Result<PathMemory> decode_memory(std::span<const uint8_t> bytes) {
+  if (bytes.size() > kMaxNodeBlob) return Error(Code::corruption, "path memory of {} bytes exceeds the limit", bytes.size());
+  Reader r{bytes, 0, {}};
+  uint8_t magic[4];
+  r.bytes(magic, 4, "magic");
+  if (r.error.empty() && std::memcmp(magic, kMemoryMagic, 4) != 0) r.fail("not a version-1 path memory");
+  PathMemory m;
+  m.id = r.uuid("id");
+  uint32_t n = r.le<uint32_t>("agent count");
+  if (r.error.empty() && (n == 0 || n > kMaxVisitors || n > (bytes.size() - r.pos) / 10)) r.fail("bad agent count");
+  std::string prev;
+  for (uint32_t i = 0; i < n && r.error.empty(); ++i) {
+    uint8_t alen = r.u8("agent");
+    std::string agent = r.str(alen, "agent");
+    uint64_t count = r.le<uint64_t>("visit count");
+    if (r.error.empty() && !valid_agent_name(agent)) r.fail("bad agent name");
+    if (r.error.empty() && count == 0) r.fail("zero visit count");
+    if (r.error.empty() && i && !(prev < agent)) r.fail("agents are not strictly sorted");
+    m.visits.emplace_hint(m.visits.end(), agent, count);
+    prev = std::move(agent);
+  }
+  if (r.error.empty() && r.pos != bytes.size()) r.fail("trailing bytes");
+  if (!r.error.empty()) return Status(Code::corruption, r.error);
+  return m;
 }
 
 }  // namespace xmap

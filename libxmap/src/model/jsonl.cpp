@@ -216,13 +216,14 @@ void parse_node_field(Node& n, std::string_view k, od::value v, std::vector<uint
 }
 
 // What one line held.
-enum class LineKind { node, del, tombstone };
+enum class LineKind { node, del, tombstone, visit };
 
 struct LineResult {
   LineKind kind;
   Node node;
   Uuid id;
   Tombstone tomb;
+  uint64_t count = 0;
 };
 
 LineResult parse_line(od::document& doc, std::string_view default_agent) {
@@ -232,14 +233,14 @@ LineResult parse_line(od::document& doc, std::string_view default_agent) {
     throw ParseError{fmt::format("malformed JSON ({})", sj(e))};
   }
   LineResult r{LineKind::node, {}, {}, {}};
-  bool has_id = false, has_delete = false, has_tomb = false, has_other = false;
+  bool has_id = false, has_delete = false, has_tomb = false, has_other = false, has_visit = false;
+  std::optional<uint64_t> count;
   std::optional<Uuid> by;
   std::optional<std::array<double, 3>> t;
   std::optional<std::array<double, 4>> q;
   std::vector<uint32_t> lm_index;
   std::vector<Eigen::Vector3f> lm_pos;
   bool has_index = false;
-  std::vector<Edge> tomb_edges;
   Seen seen;
   for (auto field : o) {
     od::field f = take(std::move(field), "line");
@@ -248,19 +249,32 @@ LineResult parse_line(od::document& doc, std::string_view default_agent) {
     if (k == "id") { r.node.id = uuid(f.value(), "'id'"); has_id = true; }
     else if (k == "delete") { r.id = uuid(f.value(), "'delete'"); has_delete = true; }
     else if (k == "tombstone") { r.id = uuid(f.value(), "'tombstone'"); has_tomb = true; }
+    else if (k == "visit") { r.id = uuid(f.value(), "'visit'"); has_visit = true; }
+    else if (k == "count") {
+      uint64_t c;
+      if (f.value().get_uint64().get(c) || c == 0 || c > (1ull << 40))
+        throw ParseError{"'count' must be an integer from 1 to 2^40"};
+      count = c;
+    }
     else if (k == "superseded_by") by = uuid(f.value(), "'superseded_by'");
     else if (k == "translation") t = numbers<3>(f.value(), "translation");
     else if (k == "rotation") q = numbers<4>(f.value(), "rotation");
-    else if (k == "superseded_edges") tomb_edges = parse_edges(f.value());
     else { parse_node_field(r.node, k, f.value(), lm_index, lm_pos, has_index); has_other = true; }
   }
   const char* trailing = nullptr;
   if (doc.current_location().get(trailing) == simdjson::SUCCESS)
     throw ParseError{"trailing content after the JSON object"};
-  int kinds = int(has_id) + int(has_delete) + int(has_tomb);
-  if (kinds == 0) throw ParseError{"a line needs 'id', 'delete' or 'tombstone'"};
-  if (kinds > 1) throw ParseError{"a line has only one of 'id', 'delete' and 'tombstone'"};
-  bool tomb_fields = by || t || q || !tomb_edges.empty();
+  int kinds = int(has_id) + int(has_delete) + int(has_tomb) + int(has_visit);
+  if (kinds == 0) throw ParseError{"a line needs 'id', 'delete', 'tombstone' or 'visit'"};
+  if (kinds > 1) throw ParseError{"a line has only one of 'id', 'delete', 'tombstone' and 'visit'"};
+  if (count && !has_visit) throw ParseError{"'count' belongs on a 'visit' line"};
+  if (has_visit) {
+    if (has_other || by || t || q) throw ParseError{"a visit line has only 'visit' and 'count'"};
+    r.kind = LineKind::visit;
+    r.count = count.value_or(1);
+    return r;
+  }
+  bool tomb_fields = by || t || q;
   if (has_delete) {
     if (has_other || tomb_fields) throw ParseError{"a delete line has only 'delete'"};
     r.kind = LineKind::del;
@@ -268,10 +282,10 @@ LineResult parse_line(od::document& doc, std::string_view default_agent) {
   }
   if (has_tomb) {
     if (has_other) throw ParseError{"a tombstone line has no node fields"};
-    if (!by && tomb_fields) throw ParseError{"'translation', 'rotation' and 'superseded_edges' need 'superseded_by'"};
+    if (!by && tomb_fields) throw ParseError{"'translation' and 'rotation' need 'superseded_by'"};
     r.kind = LineKind::tombstone;
     r.tomb.id = r.id;
-    if (by) r.tomb.superseded = Tombstone::Supersession{*by, pose_fields(t, q), std::move(tomb_edges)};
+    if (by) r.tomb.superseded = Tombstone::Supersession{*by, pose_fields(t, q)};
     return r;
   }
   if (tomb_fields) throw ParseError{"node lines carry poses on their edges, not at top level"};
@@ -360,6 +374,7 @@ Result<PatchInput> parse_patch_jsonl(std::string_view text, std::string_view sou
           break;
         }
         case LineKind::del: patch.deletes.push_back({r.id, line}); break;
+        case LineKind::visit: patch.visits.push_back({r.id, r.count, line}); break;
         case LineKind::tombstone: {
           Status s = canonicalize(r.tomb);
           if (!s.ok()) return fail(fmt::format("tombstone {}: {}", id.to_string(), s.message()));
@@ -449,10 +464,6 @@ void tombstone_to_json(const Tombstone& t, std::string& out) {
   if (t.superseded) {
     out += fmt::format(",\"superseded_by\":\"{}\",", t.superseded->by.to_string());
     append_pose(t.superseded->pose, out);
-    if (!t.superseded->edges.empty()) {
-      out += ",\"superseded_edges\":";
-      append_edges(t.superseded->edges, out);
-    }
   }
   out += '}';
 }

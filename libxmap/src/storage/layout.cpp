@@ -13,8 +13,40 @@ std::optional<Oid> Oid::parse(std::string_view hex) {
 
 std::string Oid::hex() const { return to_hex(bytes); }
 
+const char* choice_name(Choice c) {
+  switch (c) {
+    case Choice::inliers: return "inliers";
+    case Choice::appearance: return "appearance";
+    case Choice::memory: return "memory";
+  }
+  return "?";
+}
+
+std::optional<Choice> parse_choice(std::string_view name) {
+  for (Choice c : {Choice::inliers, Choice::appearance, Choice::memory})
+    if (name == choice_name(c)) return c;
+  return std::nullopt;
+}
+
+const char* entry_dir(EntryKind kind) {
+  switch (kind) {
+    case EntryKind::node: return "nodes";
+    case EntryKind::tombstone: return "tombstones";
+    case EntryKind::superseded: return "superseded";
+    case EntryKind::matches: return "matches";
+    case EntryKind::memory: return "memory";
+  }
+  return "?";
+}
+
+std::optional<EntryKind> entry_kind_of_dir(std::string_view name) {
+  for (EntryKind k : kEntryKinds)
+    if (name == entry_dir(k)) return k;
+  return std::nullopt;
+}
+
 std::string Format::serialize() const {
-  return fmt::format("xmap-format {}\nfanout {}\n", version, fanout);
+  return fmt::format("xmap-format {}\nfanout {}\nchoice {}\n", version, fanout, choice_name(choice));
 }
 
 namespace {
@@ -40,9 +72,13 @@ Result<Format> Format::parse(std::string_view text) {
   uint64_t version = 0, fanout = 0;
   if (!read_line(text, "xmap-format", version)) return Error(Code::corruption, "not an xmap format file");
   if (version != 1) return Error(Code::corruption, "unsupported xmap format version {}", version);
-  if (!read_line(text, "fanout", fanout) || fanout > 3 || !text.empty())
+  if (!read_line(text, "fanout", fanout) || fanout > 3 || text.substr(0, 7) != "choice ")
     return Error(Code::corruption, "malformed xmap format file");
-  return Format{static_cast<int>(version), static_cast<int>(fanout)};
+  text.remove_prefix(7);
+  size_t nl = text.find('\n');
+  std::optional<Choice> choice = nl == std::string_view::npos ? std::nullopt : parse_choice(text.substr(0, nl));
+  if (!choice || nl + 1 != text.size()) return Error(Code::corruption, "malformed xmap format file");
+  return Format{static_cast<int>(version), static_cast<int>(fanout), *choice};
 }
 
 std::string Summary::serialize() const {
@@ -75,7 +111,8 @@ std::string CommitInfo::trailer(std::string_view key) const {
 }
 
 std::string entry_path(const Format& format, EntryKind kind, const Uuid& id) {
-  std::string path = kind == EntryKind::node ? "nodes/" : "tombstones/";
+  std::string path = entry_dir(kind);
+  path += '/';
   Sha1 h = sha1(id.bytes);
   for (int i = 0; i < format.fanout; ++i) {
     path += to_hex(std::span<const uint8_t>(&h[size_t(i)], 1));

@@ -3,7 +3,10 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include <set>
+
 #include "xmap/model/codec.h"
+#include "xmap/storage/derive.h"
 
 namespace xmap {
 namespace {
@@ -46,6 +49,7 @@ std::string patch_message(std::string_view subject, std::string_view agent, size
 }
 
 Status account(const Repository& repo, EntryKind kind, const Oid& blob, int sign, Summary& s) {
+  if (kind != EntryKind::node && kind != EntryKind::tombstone) return Status::Ok();
   XMAP_ASSIGN(std::string data, repo.read_blob(blob));
   std::span bytes(reinterpret_cast<const uint8_t*>(data.data()), data.size());
   add_signed(s.bytes, sign, data.size());
@@ -133,6 +137,9 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
       return Error(Code::invalid, "{}node {} is live: delete it with {{\"delete\": ...}} instead", at(b.line),
                    t.id.to_string());
     if (h.tomb) return Error(Code::invalid, "{}node {} already has a tombstone", at(b.line), t.id.to_string());
+    if (t.superseded)
+      return Error(Code::invalid, "{}node {}: supersessions are decided by merges (xmap merge --policy match), not recorded",
+                   at(b.line), t.id.to_string());
     if (t.superseded) {
       const Uuid& by = t.superseded->by;
       XMAP_ASSIGN(bool live, live_after(by));
@@ -180,7 +187,42 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
     edits.push_back({EntryKind::node, n.id, batch->add_blob(buffer)});
   }
 
-  XMAP_ASSIGN(Oid tree, batch->edit_state(base, edits, summary));
+  // Deleting a node that has matches, or visiting one, changes what Γ_M derives for it and
+  // its partners (derive.h).
+  StateOverlay state(repo, base, summary);
+  for (const StateEdit& e : edits) state.assume(e.kind, e.id, e.blob);
+  Deriver derive(state, *batch, repo.format().choice);
+  std::set<Uuid> rederive;
+  for (const auto& del : patch.deletes) {
+    XMAP_ASSIGN(auto list, state.get(EntryKind::matches, del.id));
+    XMAP_ASSIGN(auto memory, state.get(EntryKind::memory, del.id));
+    if (memory) XMAP_TRY(state.set(EntryKind::memory, del.id, std::nullopt));
+    if (!list) continue;
+    std::vector<Uuid> partners;
+    XMAP_TRY(derive.forget(del.id, partners));
+    rederive.insert(partners.begin(), partners.end());
+  }
+  for (const auto& v : patch.visits) {
+    XMAP_ASSIGN(auto content, state.content(v.id));
+    XMAP_ASSIGN(bool gone, state.deleted(v.id));
+    if (!content || gone)
+      return Error(Code::invalid, "{}no node {} to visit{}", at(v.line), v.id.to_string(), gone ? " (it is deleted)" : "");
+    PathMemory memory{v.id, {}};
+    XMAP_ASSIGN(auto blob, state.get(EntryKind::memory, v.id));
+    if (blob) {
+      XMAP_ASSIGN(memory, repo.read_memory(*blob));
+    }
+    memory.visits[options.agent] += v.count;
+    XMAP_TRY(state.set(EntryKind::memory, v.id, batch->add_blob(encode(memory))));
+    derive.set_visits(v.id, memory.total());
+    rederive.insert(v.id);
+    XMAP_ASSIGN(MatchList* list, derive.matches(v.id));
+    for (const Match& m : list->matches) rederive.insert(m.other);
+  }
+  for (const Uuid& id : rederive) XMAP_TRY(derive.rederive(id));
+  XMAP_TRY(derive.flush());
+  XMAP_ASSIGN(edits, state.edits());
+  XMAP_ASSIGN(Oid tree, batch->edit_state(base, edits, state.summary()));
   size_t n_ins = patch.inserts.size(), n_del = patch.deletes.size() + patch.tombstones.size();
   std::string subject = options.subject;
   if (subject.empty()) subject = fmt::format("record {} inserted, {} deleted", n_ins, n_del);

@@ -285,6 +285,20 @@ Result<Tombstone> Repository::read_tombstone(const Oid& id) const {
   return t;
 }
 
+Result<MatchList> Repository::read_matches(const Oid& id) const {
+  XMAP_ASSIGN(std::string data, read_blob(id));
+  auto m = decode_matches(std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size()));
+  if (!m.ok()) return m.status().with_context(fmt::format("match list blob {}: ", id.hex()));
+  return m;
+}
+
+Result<PathMemory> Repository::read_memory(const Oid& id) const {
+  XMAP_ASSIGN(std::string data, read_blob(id));
+  auto m = decode_memory(std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size()));
+  if (!m.ok()) return m.status().with_context(fmt::format("path memory blob {}: ", id.hex()));
+  return m;
+}
+
 Result<Summary> Repository::summary(const Oid& state) const {
   XMAP_ASSIGN(auto entries, read_tree(impl_->repo.get(), state));
   for (const auto& e : entries)
@@ -299,7 +313,7 @@ Status Repository::for_each(const Oid& state, EntryKind kind,
                             const std::function<Status(const Uuid&, const Oid&)>& visit) const {
   git_repository* repo = impl_->repo.get();
   XMAP_ASSIGN(auto root, read_tree(repo, state));
-  const char* dir = kind == EntryKind::node ? "nodes" : "tombstones";
+  const char* dir = entry_dir(kind);
   std::optional<Oid> top;
   for (const auto& e : root)
     if (e.name == dir && e.is_tree()) top = e.id;

@@ -165,8 +165,8 @@ Status diff_state_trees(git_repository* repo, const Format& format, const Oid& a
     return std::nullopt;
   };
   Status status;
-  diff_walk(repo, EntryKind::node, format.fanout, find(ra, "nodes"), find(rb, "nodes"), out, status);
-  diff_walk(repo, EntryKind::tombstone, format.fanout, find(ra, "tombstones"), find(rb, "tombstones"), out, status);
+  for (EntryKind k : kEntryKinds)
+    diff_walk(repo, k, format.fanout, find(ra, entry_dir(k)), find(rb, entry_dir(k)), out, status);
   return status;
 }
 

@@ -11,7 +11,8 @@ namespace xmap {
 struct FsckProblem {
   std::string id;      // stable: bad-format, bad-path, bad-mode, bad-blob, noncanonical-blob,
                        // path-mismatch, bad-pose, dangling-edge, live-and-tombstoned,
-                       // bad-tombstone, supersession-cycle, bad-summary
+                       // bad-tombstone, supersession-cycle, bad-summary, bad-superseded,
+                       // bad-matches, asymmetric-match, bad-memory, wrong-survivor
   std::string object;  // the path in the state, or the state id
   std::string message;
 };

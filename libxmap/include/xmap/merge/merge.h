@@ -4,6 +4,8 @@
 // same state whatever the order of trades.
 #pragma once
 
+#include "xmap/merge/matcher.h"
+#include "xmap/storage/derive.h"
 #include "xmap/storage/patch.h"
 
 namespace xmap {
@@ -13,37 +15,66 @@ enum class MergePolicy { union_, match };
 const char* merge_policy_name(MergePolicy p);
 
 struct MergeStats {
-  size_t inserted = 0;  // nodes that became live in ours
-  size_t deleted = 0;   // live nodes of ours that became tombstoned
-  size_t tombstones = 0;  // tombstones taken from theirs
+  size_t inserted = 0;    // nodes of theirs new to ours
+  size_t deleted = 0;     // nodes of ours that theirs deleted
+  size_t compared = 0;    // nodes of each side the localiser compared (V and U)
+  size_t candidates = 0;  // pairs appearance proposed
+  size_t matched = 0;     // pairs geometry accepted
+  size_t superseded = 0;  // nodes that left the live map for a better match
+  size_t revived = 0;     // superseded nodes live again (their survivor went, or γ changed)
+  double match_seconds = 0;
 };
 
-// Γ∪ on trees: `ours` joined with what `theirs` added since `base`. Both must have evolved from
-// `base` by xmap's own operations (which only add nodes and tombstones). Conflict when one id
-// holds different node content on the two sides. New objects go into `batch`.
-Result<Oid> union_states(Repository& repo, WriteBatch& batch, const Oid& base, const Oid& ours,
-                         const Oid& theirs, MergeStats& stats);
+// One accepted pair and what the choice policy made of it.
+struct MatchDecision {
+  Uuid ours, theirs;
+  float score = 0;
+  uint32_t inliers = 0;
+};
 
 struct MergeOptions {
-  MergePolicy policy = MergePolicy::union_;
-  PatchOptions commit;   // agent and time of the merge commit
+  MergePolicy policy = MergePolicy::match;
+  // The choice policy the caller expects; the repository's format fixes it, and a different
+  // one is refused (robots choosing differently would diverge). nullopt: the format's.
+  std::optional<Choice> choice;
+  PatchOptions commit;      // agent and time of the merge commit
   std::string theirs_name;  // for the message, e.g. "robot2/main"
+  Matcher* matcher = nullptr;  // the localiser; nullptr: the descriptor matcher
 };
 
 // The merged state of two states with merge base `base` (all three trees), under
 // `options.policy`, without committing: what merge_into_head commits, and what the git merge
 // strategy git-merge-xmap writes to git's index. New objects go into `batch`.
+//
+// Γ∪ joins what each side holds: nodes, deletions, matches and path memory. Γ_M then compares
+// the nodes that each side holds and the other does not (V and U) with the localiser, adds the
+// accepted pairs, and re-derives which nodes are superseded (derive.h). Conflict when one id
+// holds different content on the two sides; Invalid when the formats differ.
 struct MergeOutcome {
   Oid tree;
   MergeStats stats;
+  std::vector<MatchDecision> matches;
+  std::vector<Decision> decisions;  // superseded (by) or revived nodes
 };
 Result<MergeOutcome> merge_states(Repository& repo, WriteBatch& batch, const Oid& base,
                                   const Oid& ours, const Oid& theirs, const MergeOptions& options);
+
+// The merge commit's message: subject, one line per decision, Xmap-* trailers.
+std::string merge_message(const MergeOutcome& outcome, const MergeOptions& options, const std::string& name);
+
+// The decisions a merge commit recorded, parsed back from its message.
+struct RecordedMerge {
+  std::vector<MatchDecision> matches;
+  std::vector<Decision> decisions;
+};
+RecordedMerge parse_merge_message(std::string_view message);
 
 struct MergeResult {
   enum class Kind { up_to_date, fast_forward, merged } kind = Kind::up_to_date;
   CommitInfo head;  // the branch's commit afterwards
   MergeStats stats;
+  std::vector<MatchDecision> matches;
+  std::vector<Decision> decisions;
 };
 
 // Merges commit `theirs` into the current branch. Up to date when `theirs` is already in its

@@ -29,16 +29,26 @@ bool valid_agent_name(std::string_view s);
 // that disagree, or a bad name. The message names the field.
 Status canonicalize(Node& node);
 Status canonicalize(Tombstone& t);
+Status canonicalize(MatchList& m);
+Status canonicalize(PathMemory& m);
 Status canonicalize_pose(Pose& pose);
+// The inverse transform, canonical.
+Pose inverse(const Pose& p);
+// a * b: p_x = a * (b * p_y).
+Pose compose(const Pose& a, const Pose& b);
 
 // Encodes a node that canonicalize() accepted (asserts in debug builds otherwise).
 std::string encode(const Node& node);
 std::string encode(const Tombstone& t);
+std::string encode(const MatchList& m);
+std::string encode(const PathMemory& m);
 // Appends to `out` instead; for hot paths that reuse one buffer.
 void encode_to(const Node& node, std::string& out);
 
 // Decodes and checks canonical form. Corruption on any violation, naming the field.
 Result<Node> decode_node(std::span<const uint8_t> bytes);
 Result<Tombstone> decode_tombstone(std::span<const uint8_t> bytes);
+Result<MatchList> decode_matches(std::span<const uint8_t> bytes);
+Result<PathMemory> decode_memory(std::span<const uint8_t> bytes);
 
 }  // namespace xmap

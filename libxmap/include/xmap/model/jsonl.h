@@ -17,11 +17,14 @@ struct PatchInput {
   struct Insert { Node node; size_t line; };
   struct Delete { Uuid id; size_t line; };
   struct Bury { Tombstone tombstone; size_t line; };  // an explicit tombstone line
+  // The localiser matched node `id` `count` more times: path memory (Section IV-E).
+  struct Visit { Uuid id; uint64_t count; size_t line; };
   std::vector<Insert> inserts;
   std::vector<Delete> deletes;
   std::vector<Bury> tombstones;
+  std::vector<Visit> visits;
 
-  bool empty() const { return inserts.empty() && deletes.empty() && tombstones.empty(); }
+  bool empty() const { return inserts.empty() && deletes.empty() && tombstones.empty() && visits.empty(); }
 };
 
 // Parses JSON lines. `text` must be followed by at least kJsonPadding readable bytes (use

@@ -72,19 +72,50 @@ struct Node {
   bool operator==(const Node&) const = default;
 };
 
-// A deleted node. A superseded one names the survivor n+ of a Γ_M match, the pose of n- in n+'s
-// frame, and n-'s out-edges so the live map can re-attach them to n+.
+// A node that left the live map. Deleted by a user (its content is gone), or superseded: the
+// Γ_M survivor n+ (`by`) of a match and the pose of n- in n+'s frame (p_by = pose * p_id). A
+// superseded node's content stays in the state (superseded/), so later merges still compare it
+// and the live map re-attaches its edges to n+.
 struct Tombstone {
   Uuid id;
   struct Supersession {
     Uuid by;
     Pose pose;
-    std::vector<Edge> edges;
     bool operator==(const Supersession&) const = default;
   };
   std::optional<Supersession> superseded;
 
   bool operator==(const Tombstone&) const = default;
+};
+
+// The localiser's verdict that node `id` and `other` show the same place. A pure function of
+// the two nodes, so every robot decides a pair alike.
+struct Match {
+  Uuid other;
+  float score = 0;       // appearance similarity in [0, 1]
+  uint32_t inliers = 0;  // geometrically verified correspondences
+  Pose pose;             // pose of `other` in the frame of `id`: p_id = pose * p_other
+  bool operator==(const Match&) const = default;
+};
+
+// Every match of one node, by `other` strictly increasing: a grow-only set that merges by union.
+struct MatchList {
+  Uuid id;
+  std::vector<Match> matches;
+  bool operator==(const MatchList&) const = default;
+};
+
+// Path memory (Linegar et al.): how often each agent's localiser matched node `id`. Counters
+// grow after insertion, so they merge as per-agent grow-only counters (maximum per agent).
+struct PathMemory {
+  Uuid id;
+  std::map<std::string, uint64_t> visits;  // agent -> count, counts > 0
+  uint64_t total() const {
+    uint64_t t = 0;
+    for (const auto& [agent, n] : visits) t += n;
+    return t;
+  }
+  bool operator==(const PathMemory&) const = default;
 };
 
 }  // namespace xmap

@@ -26,10 +26,17 @@ struct Oid {
   bool operator==(const Oid&) const = default;
 };
 
+// Γ_M's choice policy γ (Section IV-E): which of two matching nodes survives. Part of the
+// format, since every robot of a fleet must choose alike or their maps diverge.
+enum class Choice { inliers, appearance, memory };
+const char* choice_name(Choice c);
+std::optional<Choice> parse_choice(std::string_view name);
+
 // Fixed when the repository is created; stored in the `format` blob of every state.
 struct Format {
   int version = 1;
   int fanout = 2;  // directory levels above each node blob, 0..3
+  Choice choice = Choice::inliers;
   std::string serialize() const;
   static Result<Format> parse(std::string_view text);
   bool operator==(const Format&) const = default;
@@ -59,8 +66,15 @@ struct CommitInfo {
   std::string trailer(std::string_view key) const;
 };
 
-// Where a path sits in the state tree.
-enum class EntryKind { node, tombstone };
+// Where a path sits in the state tree: live nodes, tombstones (deleted or superseded),
+// the content of superseded nodes, match lists and path memory, one directory each.
+enum class EntryKind { node, tombstone, superseded, matches, memory };
+inline constexpr EntryKind kEntryKinds[] = {EntryKind::node, EntryKind::tombstone, EntryKind::superseded,
+                                            EntryKind::matches, EntryKind::memory};
+// "nodes", "tombstones", "superseded", "matches", "memory".
+const char* entry_dir(EntryKind kind);
+// The kind whose directory is `name`, nullopt for any other name.
+std::optional<EntryKind> entry_kind_of_dir(std::string_view name);
 
 // One change to a state: set (blob) or remove (nullopt) the entry of `id`.
 struct StateEdit {
@@ -145,6 +159,8 @@ class Repository {
   Result<size_t> object_size(const Oid& id) const;
   Result<Node> read_node(const Oid& blob) const;
   Result<Tombstone> read_tombstone(const Oid& blob) const;
+  Result<MatchList> read_matches(const Oid& blob) const;
+  Result<PathMemory> read_memory(const Oid& blob) const;
 
   // Calls `visit` for every node (or tombstone) blob of a state, in path order. Corruption when
   // the tree holds an entry a state may not hold.
