@@ -6,6 +6,7 @@
 
 #include "test_util.h"
 #include "xmap/merge/fsck.h"
+#include "xmap/merge/simulate.h"
 #include "xmap/model/codec.h"
 #include "places.h"
 
@@ -424,6 +425,27 @@ TEST(Merge, PathMemoryResolvesOppositeDecisionsToOneSurvivor) {
   ASSERT_TRUE(fleet.trade(0, 1, MergePolicy::match).ok());
   EXPECT_EQ(fleet.state(0), fleet.state(1));
   expect_clean(fleet.on(1), fleet.state(1));
+}
+
+// The paper's randomised verification under Γ_M: toy views of shared places match, so the
+// fleet keeps fewer nodes than Γ∪'s k·Σμ, and every trial still converges.
+TEST(Simulate, MatchPolicyConvergesAndDeduplicates) {
+  testing::TempDir d;
+  ConvergenceOptions o;
+  o.robots = 3;
+  o.forays = 3;
+  o.trials = 4;
+  o.mu = {12};
+  o.sigma = {2};
+  o.seed = 3;
+  o.policy = MergePolicy::match;
+  o.scratch = d.path();
+  auto r = simulate_convergence(o);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->converged, r->trials) << r->first_failure;
+  ASSERT_EQ(r->basins.size(), 3u);
+  EXPECT_LT(r->basins.back().mean, r->basins.back().predicted_mean);
+  EXPECT_GT(r->basins.back().mean, 0.0);
 }
 
 }  // namespace

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <filesystem>
 
+#include <Eigen/Geometry>
+
 #include "xmap/model/codec.h"
 
 namespace xmap {
@@ -17,6 +19,52 @@ double normal(std::mt19937_64& rng, double mu, double sigma) {
 }
 
 double per_robot(const std::vector<double>& v, size_t r) { return v.size() == 1 ? v[0] : v[r]; }
+
+// Under Γ_M the toy nodes must be able to match: each is a view of one of a fixed set of toy
+// places (random binary descriptors with 3D points), seen from a random pose, with bit noise,
+// over a random window of the place's features, so views overlap partly and matching is not
+// transitive. Under Γ∪ nodes are bare ids, as in the paper.
+struct ToyPlace {
+  std::vector<uint8_t> descriptors;  // 32 bytes a feature
+  std::vector<Eigen::Vector3f> points;
+};
+constexpr size_t kToyPlaces = 48, kToyFeatures = 96, kToyView = 64;
+
+std::vector<ToyPlace> make_toy_places(std::mt19937_64& rng) {
+  std::vector<ToyPlace> places(kToyPlaces);
+  for (ToyPlace& p : places) {
+    p.descriptors.resize(kToyFeatures * 32);
+    for (auto& b : p.descriptors) b = static_cast<uint8_t>(rng());
+    for (size_t i = 0; i < kToyFeatures; ++i) {
+      auto u = [&](double lo, double hi) { return float(lo + (hi - lo) * double(rng() >> 11) / 9007199254740992.0); };
+      p.points.emplace_back(u(-10, 10), u(-3, 3), u(2, 30));
+    }
+  }
+  return places;
+}
+
+void make_toy_view(std::mt19937_64& rng, const ToyPlace& place, Node& n) {
+  n.descriptors.kind = "orb";
+  n.descriptors.size = 32;
+  size_t offset = rng() % (kToyFeatures - kToyView + 1);
+  double yaw = (double(rng() % 1000) / 1000.0 - 0.5) * 0.6;
+  Eigen::Quaternionf q(Eigen::AngleAxisf(float(yaw), Eigen::Vector3f::UnitY()));
+  Eigen::Vector3f t(float(rng() % 400) / 100.f - 2.f, 0.f, float(rng() % 400) / 100.f - 2.f);
+  for (size_t k = 0; k < kToyView; ++k) {
+    size_t i = offset + k;
+    const uint8_t* d = place.descriptors.data() + i * 32;
+    size_t at = n.descriptors.data.size();
+    n.descriptors.data.insert(n.descriptors.data.end(), d, d + 32);
+    for (int f = 0; f < 6; ++f) {
+      unsigned b = unsigned(rng() % 256);
+      n.descriptors.data[at + b / 8] ^= static_cast<uint8_t>(1u << (b % 8));
+    }
+    Eigen::Vector3f pv = q.conjugate() * (place.points[i] - t);
+    n.keypoints.emplace_back(500.f * pv.x() / pv.z() + 320.f, 500.f * pv.y() / pv.z() + 240.f);
+    n.landmarks.push_back({uint32_t(k), pv});
+  }
+  n.quality["vo_inliers"] = double(rng() % 200);
+}
 
 std::string branch(size_t r) { return "refs/heads/robot" + std::to_string(r); }
 
@@ -48,6 +96,8 @@ Result<ConvergenceReport> simulate_convergence(const ConvergenceOptions& o) {
     sum_var += per_robot(o.sigma, r) * per_robot(o.sigma, r);
   }
   std::mt19937_64 rng(o.seed);
+  std::vector<ToyPlace> places;
+  if (o.policy == MergePolicy::match) places = make_toy_places(rng);
   for (size_t t = 0; t < o.trials; ++t) {
     std::string dir = (std::filesystem::path(o.scratch) / ("trial" + std::to_string(t))).string();
     XMAP_ASSIGN(Repository repo, Repository::init(dir, {}));
@@ -64,6 +114,7 @@ Result<ConvergenceReport> simulate_convergence(const ConvergenceOptions& o) {
           Node node;
           node.id = Uuid::random(rng);
           node.agent = "robot" + std::to_string(r);
+          if (!places.empty()) make_toy_view(rng, places[rng() % places.size()], node);
           XMAP_TRY(canonicalize(node));
           patch.inserts.push_back({std::move(node), size_t(i + 1)});
         }
