@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 test_description='xmap export: JSON lines that record into a new repository give the same
-state id (tombstones, edges into deleted nodes, supersessions, every field), -o, REV, and
+state id (tombstones, edges into deleted nodes, matches, superseded nodes, path memory,
+every field), -o, REV, and
 the Graphviz dot output'
 . "$(dirname "$0")/test-lib.sh"
 
@@ -86,32 +87,102 @@ test_expect_success 'an older revision round-trips to its own state id' '
 	roundtrip repo main~1
 '
 
-test_expect_success 'supersession records round-trip' '
-	printf "%s\n" \
-		"{\"tombstone\":\"$U7\",\"superseded_by\":\"$U6\",\"translation\":[1,2,3],\"rotation\":[0.5,0.5,0.5,0.5]}" \
-		"{\"tombstone\":\"$U8\",\"superseded_by\":\"$U7\",\"translation\":[0,0,1]}" \
-		"{\"tombstone\":\"$U9\",\"superseded_by\":\"$U1\",\"superseded_edges\":[{\"to\":\"$U3\",\"translation\":[0.25,0,0]}]}" \
-		>sup.jsonl &&
-	xmap -C repo record --nodes "$TRASH/sup.jsonl" >/dev/null &&
-	xmap -C repo fsck >/dev/null &&
-	xmap -C repo export >out &&
-	grep "\"tombstone\":\"$U9\",\"superseded_by\":\"$U1\"" out &&
-	grep "superseded_edges" out &&
-	roundtrip repo
+# Supersessions are not recorded: export writes the localiser's matches, the superseded
+# nodes' content and path memory, and record re-derives the same supersessions from them.
+test_expect_success 'setup: views of one place matched, a lesser view superseded' '
+	xmap init sup >/dev/null &&
+	cat >sup.jsonl <<-EOF &&
+	{"id":"$U1","quality":{"vo_inliers":10},"edges":[{"to":"$U3","translation":[1,0,0]}]}
+	{"id":"$U2","quality":{"vo_inliers":20}}
+	{"id":"$U3","quality":{"vo_inliers":5}}
+	{"id":"$U4","edges":[{"to":"$U1","translation":[0,1,0]}]}
+	{"id":"$U5","quality":{"vo_inliers":1}}
+	{"match":["$U1","$U2"],"score":0.5,"inliers":20,"translation":[0.5,0,0]}
+	{"match":["$U3","$U5"],"score":0.25,"inliers":17,"translation":[0,0,2],"rotation":[0.5,0.5,0.5,0.5]}
+	{"visit":"$U3","count":3}
+	{"visit":"$U3","count":2,"agent":"robot2"}
+	EOF
+	xmap -C sup record --nodes "$TRASH/sup.jsonl" >/dev/null &&
+	xmap -C sup fsck >/dev/null &&
+	xmap -C sup show "$U1" >show &&
+	grep "^status superseded$" show &&
+	grep "^superseded-by $U2 t=\[-0.5,0,0\] q=\[1,0,0,0\]$" show &&
+	xmap -C sup show "$U5" >show &&
+	grep "^superseded-by $U3 " show
+'
+
+test_expect_success 'export writes superseded content, matches once per pair, memory per agent' '
+	xmap -C sup export >out &&
+	grep -c "^{\"id\":" out >n && echo 5 >expect && test_cmp expect n &&
+	grep "^{\"match\":" out >matches &&
+	test_line_count = 2 matches &&
+	grep "^{\"match\":\[\"$U1\",\"$U2\"\],\"score\":0.5,\"inliers\":20,\"translation\":\[0.5,0,0\]" matches &&
+	grep "^{\"match\":\[\"$U3\",\"$U5\"\],\"score\":0.25,\"inliers\":17," matches &&
+	grep "^{\"visit\":" out >visits &&
+	cat >expect <<-EOF &&
+	{"visit":"$U3","agent":"anonymous","count":3}
+	{"visit":"$U3","agent":"robot2","count":2}
+	EOF
+	test_cmp expect visits &&
+	! grep "superseded_by" out &&
+	roundtrip sup
+'
+
+test_expect_success 'a superseded node can be deleted; its survivor stays, and it round-trips' '
+	xmap -C sup delete "$U5" >/dev/null &&
+	xmap -C sup show "$U5" >show &&
+	grep "^status deleted$" show &&
+	xmap -C sup export >out &&
+	grep "^{\"tombstone\":\"$U5\"}$" out &&
+	! grep "$U5\",\"score\|\"$U5\"\],\"score" out &&
+	xmap -C sup fsck >/dev/null &&
+	roundtrip sup
 '
 
 test_expect_success 'a supersession whose survivor was deleted later round-trips' '
-	xmap init gone >/dev/null &&
-	printf "{\"id\":\"%s\"}\n{\"tombstone\":\"%s\",\"superseded_by\":\"%s\"}\n{\"id\":\"%s\",\"edges\":[{\"to\":\"%s\"}]}\n" \
-		"$U2" "$U1" "$U2" "$U3" "$U1" >gone.jsonl &&
-	xmap -C gone record --nodes "$TRASH/gone.jsonl" >/dev/null &&
-	xmap -C gone delete "$U2" >/dev/null &&
-	roundtrip gone &&
-	printf "{\"id\":\"%s\"}\n{\"tombstone\":\"%s\",\"superseded_by\":\"%s\"}\n" \
-		"$U4" "$U9" "$U4" >gone2.jsonl &&
-	xmap -C gone record --nodes "$TRASH/gone2.jsonl" >/dev/null &&
-	xmap -C gone delete "$U4" >/dev/null &&
-	roundtrip gone
+	xmap -C sup delete "$U2" >/dev/null &&
+	xmap -C sup show "$U1" >show &&
+	grep "^status live$" show &&
+	xmap -C sup export >out &&
+	! grep "^{\"match\":" out &&
+	roundtrip sup
+'
+
+test_expect_success 'the memory choice re-derives a survivor from the exported visits' '
+	xmap init --choice memory mem >/dev/null &&
+	cat >mem.jsonl <<-EOF &&
+	{"id":"$U1"}
+	{"id":"$U2"}
+	{"match":["$U1","$U2"],"score":0.5,"inliers":20}
+	{"visit":"$U1","count":4}
+	EOF
+	xmap -C mem record --nodes "$TRASH/mem.jsonl" >/dev/null &&
+	xmap -C mem show "$U2" >show &&
+	grep "^superseded-by $U1 " show &&
+	roundtrip mem HEAD --choice memory &&
+	xmap -C mem export >out &&
+	rm -rf other && xmap init other >/dev/null &&
+	xmap -C other record --nodes "$TRASH/out" >/dev/null &&
+	test "$(xmap -C other state)" != "$(xmap -C mem state)" &&
+	xmap -C other show "$U1" >show &&
+	grep "^superseded-by $U2 " show
+'
+
+test_expect_success 'export --format dot re-attaches a superseded node'"'"'s edges to its survivor' '
+	xmap init drawn >/dev/null &&
+	cat >dot.jsonl <<-EOF &&
+	{"id":"$U1","quality":{"vo_inliers":10},"edges":[{"to":"$U3","translation":[1,0,0]}]}
+	{"id":"$U2","quality":{"vo_inliers":20}}
+	{"id":"$U3"}
+	{"id":"$U4","edges":[{"to":"$U1","translation":[0,1,0]}]}
+	{"match":["$U1","$U2"],"score":0.5,"inliers":20}
+	EOF
+	xmap -C drawn record --nodes "$TRASH/dot.jsonl" >/dev/null &&
+	xmap -C drawn export --format dot >graph &&
+	! grep "^  \"$U1\"" graph &&
+	grep "^  \"$U2\" -> \"$U3\" \[label=\"odometry\",style=dashed\];$" graph &&
+	grep "^  \"$U4\" -> \"$U2\" \[label=\"odometry\",style=dashed\];$" graph &&
+	grep -c " -> " graph >edges && echo 2 >expect && test_cmp expect edges
 '
 
 test_expect_success 'every field, odd numbers and text round-trip' '
@@ -214,7 +285,7 @@ test_expect_success 'export --format dot writes a digraph of the live map' '
 '
 
 test_expect_success 'export --format dot -o FILE, and of an older revision' '
-	xmap -C repo export --format dot HEAD~3 -o "$TRASH/old.dot" &&
+	xmap -C repo export --format dot HEAD~2 -o "$TRASH/old.dot" &&
 	head -n 1 old.dot | grep "^digraph" &&
 	! grep "$U6" old.dot &&
 	grep "^  \"$U2\"" old.dot

@@ -11,18 +11,20 @@ Result<PatchResult> revert_patch(Repository& repo, const Oid& commit, const Patc
   XMAP_ASSIGN(NodeDiff d, diff_states(repo, parent.tree, target.tree));
   if (!d.deleted.empty() || !d.superseded.empty())
     return Error(Code::invalid,
-                 "commit {} deleted {} node(s); deleted nodes never come back (tombstones are permanent so "
+                 "commit {} deleted or superseded {} node(s); deleted nodes never come back (tombstones are permanent so "
                  "that merges converge)",
                  commit.short_hex(), d.deleted.size() + d.superseded.size());
   XMAP_ASSIGN(Oid head, repo.head());
   XMAP_ASSIGN(CommitInfo current, repo.read_commit(head));
   PatchInput patch;
   for (const Uuid& id : d.inserted) {
+    // Superseded since is still held (a lesser view of a place), so it goes too.
     XMAP_ASSIGN(auto live, repo.entry(current.tree, EntryKind::node, id));
-    if (live) patch.deletes.push_back({id, patch.deletes.size() + 1});
+    XMAP_ASSIGN(auto superseded, repo.entry(current.tree, EntryKind::superseded, id));
+    if (live || superseded) patch.deletes.push_back({id, patch.deletes.size() + 1});
   }
   if (patch.deletes.empty())
-    return Error(Code::invalid, "no node that commit {} inserted is still live; nothing to revert", commit.short_hex());
+    return Error(Code::invalid, "no node that commit {} inserted is still in the map; nothing to revert", commit.short_hex());
   PatchOptions o = options;
   std::string subject = o.subject;
   if (subject.empty()) subject = fmt::format("Revert \"{}\"", target.message.substr(0, target.message.find('\n')));

@@ -216,7 +216,7 @@ void parse_node_field(Node& n, std::string_view k, od::value v, std::vector<uint
 }
 
 // What one line held.
-enum class LineKind { node, del, tombstone, visit };
+enum class LineKind { node, del, tombstone, visit, match };
 
 struct LineResult {
   LineKind kind;
@@ -224,6 +224,9 @@ struct LineResult {
   Uuid id;
   Tombstone tomb;
   uint64_t count = 0;
+  Uuid other;
+  float score = 0;
+  uint32_t inliers = 0;
 };
 
 LineResult parse_line(od::document& doc, std::string_view default_agent) {
@@ -232,9 +235,12 @@ LineResult parse_line(od::document& doc, std::string_view default_agent) {
     if (e == simdjson::INCORRECT_TYPE) throw ParseError{"a line must be a JSON object"};
     throw ParseError{fmt::format("malformed JSON ({})", sj(e))};
   }
-  LineResult r{LineKind::node, {}, {}, {}};
+  LineResult r{};
+  r.kind = LineKind::node;
   bool has_id = false, has_delete = false, has_tomb = false, has_other = false, has_visit = false;
-  std::optional<uint64_t> count;
+  bool has_match = false, has_agent = false;
+  std::optional<uint64_t> count, inliers;
+  std::optional<double> score;
   std::optional<Uuid> by;
   std::optional<std::array<double, 3>> t;
   std::optional<std::array<double, 4>> q;
@@ -256,6 +262,29 @@ LineResult parse_line(od::document& doc, std::string_view default_agent) {
         throw ParseError{"'count' must be an integer from 1 to 2^40"};
       count = c;
     }
+    else if (k == "match") {
+      od::array a;
+      if (f.value().get_array().get(a)) throw ParseError{"'match' must be an array of two node ids"};
+      size_t n = 0;
+      for (auto el : a) {
+        Uuid u = uuid(take(std::move(el), "'match'"), "'match'");
+        if (n == 0) r.id = u;
+        else if (n == 1) r.other = u;
+        ++n;
+      }
+      if (n != 2) throw ParseError{"'match' must be an array of two node ids"};
+      has_match = true;
+    }
+    else if (k == "score") score = number(f.value(), "'score'");
+    else if (k == "inliers") {
+      uint64_t c;
+      if (f.value().get_uint64().get(c) || c > UINT32_MAX) throw ParseError{"'inliers' must be an integer from 0 to 2^32-1"};
+      inliers = c;
+    }
+    else if (k == "agent") {
+      parse_node_field(r.node, k, f.value(), lm_index, lm_pos, has_index);
+      has_agent = true;
+    }
     else if (k == "superseded_by") by = uuid(f.value(), "'superseded_by'");
     else if (k == "translation") t = numbers<3>(f.value(), "translation");
     else if (k == "rotation") q = numbers<4>(f.value(), "rotation");
@@ -264,16 +293,28 @@ LineResult parse_line(od::document& doc, std::string_view default_agent) {
   const char* trailing = nullptr;
   if (doc.current_location().get(trailing) == simdjson::SUCCESS)
     throw ParseError{"trailing content after the JSON object"};
-  int kinds = int(has_id) + int(has_delete) + int(has_tomb) + int(has_visit);
-  if (kinds == 0) throw ParseError{"a line needs 'id', 'delete', 'tombstone' or 'visit'"};
-  if (kinds > 1) throw ParseError{"a line has only one of 'id', 'delete', 'tombstone' and 'visit'"};
+  int kinds = int(has_id) + int(has_delete) + int(has_tomb) + int(has_visit) + int(has_match);
+  if (kinds == 0) throw ParseError{"a line needs 'id', 'delete', 'tombstone', 'visit' or 'match'"};
+  if (kinds > 1) throw ParseError{"a line has only one of 'id', 'delete', 'tombstone', 'visit' and 'match'"};
   if (count && !has_visit) throw ParseError{"'count' belongs on a 'visit' line"};
+  if ((score || inliers) && !has_match) throw ParseError{"'score' and 'inliers' belong on a 'match' line"};
   if (has_visit) {
-    if (has_other || by || t || q) throw ParseError{"a visit line has only 'visit' and 'count'"};
+    if (has_other || by || t || q) throw ParseError{"a visit line has only 'visit', 'count' and 'agent'"};
     r.kind = LineKind::visit;
     r.count = count.value_or(1);
     return r;
   }
+  if (has_match) {
+    if (has_other || has_agent || by) throw ParseError{"a match line has only 'match', 'score', 'inliers', 'translation' and 'rotation'"};
+    if (!score || !inliers) throw ParseError{"a match line needs 'score' and 'inliers'"};
+    if (r.id == r.other) throw ParseError{"a node cannot match itself"};
+    r.kind = LineKind::match;
+    r.score = static_cast<float>(*score);
+    r.inliers = static_cast<uint32_t>(*inliers);
+    r.tomb.superseded = Tombstone::Supersession{r.other, pose_fields(t, q)};  // carries the pose
+    return r;
+  }
+  if (has_agent && !has_id) throw ParseError{"'agent' belongs on a node or visit line"};
   bool tomb_fields = by || t || q;
   if (has_delete) {
     if (has_other || tomb_fields) throw ParseError{"a delete line has only 'delete'"};
@@ -364,8 +405,11 @@ Result<PatchInput> parse_patch_jsonl(std::string_view text, std::string_view sou
         throw ParseError{fmt::format("malformed JSON ({})", sj(e))};
       LineResult r = parse_line(doc, default_agent);
       Uuid id = r.kind == LineKind::node ? r.node.id : r.id;
-      auto [it, fresh] = seen.emplace(id, line);
-      if (!fresh) return fail(fmt::format("duplicate id {} (first on line {})", id.to_string(), it->second));
+      // Visits name a node once per agent and matches twice; the set-up of the patch checks them.
+      if (r.kind != LineKind::visit && r.kind != LineKind::match) {
+        auto [it, fresh] = seen.emplace(id, line);
+        if (!fresh) return fail(fmt::format("duplicate id {} (first on line {})", id.to_string(), it->second));
+      }
       switch (r.kind) {
         case LineKind::node: {
           Status s = canonicalize(r.node);
@@ -374,7 +418,15 @@ Result<PatchInput> parse_patch_jsonl(std::string_view text, std::string_view sou
           break;
         }
         case LineKind::del: patch.deletes.push_back({r.id, line}); break;
-        case LineKind::visit: patch.visits.push_back({r.id, r.count, line}); break;
+        case LineKind::visit: patch.visits.push_back({r.id, r.count, line, r.node.agent}); break;
+        case LineKind::match: {
+          Pose pose = r.tomb.superseded->pose;
+          Status s = canonicalize_pose(pose);
+          if (!s.ok()) return fail(fmt::format("match: {}", s.message()));
+          if (!(r.score >= 0 && r.score <= 1)) return fail("match: 'score' must be in [0, 1]");
+          patch.matches.push_back({r.id, r.other, r.score, r.inliers, pose, line});
+          break;
+        }
         case LineKind::tombstone: {
           Status s = canonicalize(r.tomb);
           if (!s.ok()) return fail(fmt::format("tombstone {}: {}", id.to_string(), s.message()));
@@ -457,6 +509,19 @@ void node_to_json(const Node& n, std::string& out) {
     append_edges(n.edges, out);
   }
   out += '}';
+}
+
+void match_to_json(const Uuid& id, const Match& m, std::string& out) {
+  out += fmt::format("{{\"match\":[\"{}\",\"{}\"],\"score\":{},\"inliers\":{},", id.to_string(), m.other.to_string(),
+                     m.score, m.inliers);
+  append_pose(m.pose, out);
+  out += '}';
+}
+
+void visit_to_json(const Uuid& id, const std::string& agent, uint64_t count, std::string& out) {
+  out += fmt::format("{{\"visit\":\"{}\",\"agent\":", id.to_string());
+  append_json_string(agent, out);
+  out += fmt::format(",\"count\":{}}}", count);
 }
 
 void tombstone_to_json(const Tombstone& t, std::string& out) {

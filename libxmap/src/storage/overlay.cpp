@@ -61,6 +61,17 @@ Status StateOverlay::set(EntryKind kind, const Uuid& id, std::optional<Oid> blob
   return Status::Ok();
 }
 
+Status StateOverlay::assume(EntryKind kind, const Uuid& id, std::optional<Oid> blob, std::string_view data) {
+  if (blob && !data.empty()) {
+    // Prime the cache, so that moving the blob later needs no read; the summary the caller
+    // passed in counts it already, so take it back out.
+    XMAP_TRY(account(kind, *blob, +1, data));
+    XMAP_TRY(account(kind, *blob, -1, data));
+  }
+  edits_[Key{kind, id}] = blob;
+  return Status::Ok();
+}
+
 Result<std::optional<Oid>> StateOverlay::content(const Uuid& id) const {
   XMAP_ASSIGN(auto live, get(EntryKind::node, id));
   if (live) return live;

@@ -3,6 +3,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include <map>
 #include <set>
 
 #include "xmap/model/codec.h"
@@ -13,31 +14,6 @@ namespace {
 
 void add_signed(uint64_t& v, int sign, uint64_t amount) {
   v = sign > 0 ? v + amount : v - amount;
-}
-
-// Follows the supersession chain from `start` through the patch's tombstones and the base's,
-// refusing one that comes back to where it started.
-Status check_chain(const Repository& repo, const Oid& base, const PatchInput& patch, const Uuid& start) {
-  std::unordered_map<Uuid, Uuid, UuidHash> in_patch;
-  for (const auto& b : patch.tombstones)
-    if (b.tombstone.superseded) in_patch.emplace(b.tombstone.id, b.tombstone.superseded->by);
-  Uuid at = start;
-  for (size_t steps = 0; steps < 1u << 20; ++steps) {
-    std::optional<Uuid> next;
-    if (auto it = in_patch.find(at); it != in_patch.end()) {
-      next = it->second;
-    } else {
-      XMAP_ASSIGN(auto blob, repo.entry(base, EntryKind::tombstone, at));
-      if (!blob) return Status::Ok();
-      XMAP_ASSIGN(Tombstone t, repo.read_tombstone(*blob));
-      if (!t.superseded) return Status::Ok();
-      next = t.superseded->by;
-    }
-    if (*next == start)
-      return Error(Code::invalid, "the supersession of {} forms a cycle", start.to_string());
-    at = *next;
-  }
-  return Error(Code::invalid, "the supersession chain of {} is too long", start.to_string());
 }
 
 }  // namespace
@@ -75,6 +51,27 @@ Result<CommitInfo> commit_and_advance(Repository& repo, WriteBatch& batch, const
   return repo.read_commit(commit);
 }
 
+namespace {
+
+Result<PatchResult> finish_patch(Repository& repo, WriteBatch& batch, const Oid& head, const Oid& base,
+                                 const std::vector<StateEdit>& edits, const Summary& summary,
+                                 const PatchInput& patch, const PatchOptions& options) {
+  XMAP_ASSIGN(Oid tree, batch.edit_state(base, edits, summary));
+  size_t n_ins = patch.inserts.size(), n_del = patch.deletes.size() + patch.tombstones.size();
+  std::string subject = options.subject;
+  if (subject.empty()) {
+    subject = fmt::format("record {} inserted, {} deleted", n_ins, n_del);
+    if (!patch.visits.empty()) subject += fmt::format(", {} visits", patch.visits.size());
+    if (!patch.matches.empty()) subject += fmt::format(", {} matches", patch.matches.size());
+  }
+  Oid parents[] = {head};
+  XMAP_ASSIGN(CommitInfo commit, commit_and_advance(repo, batch, tree, parents, options,
+                                                    patch_message(subject, options.agent, n_ins, n_del)));
+  return PatchResult{std::move(commit), n_ins, n_del};
+}
+
+}  // namespace
+
 Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std::string_view source,
                                  const PatchOptions& options) {
   if (patch.empty()) return Error(Code::invalid, "{}: nothing to record", source);
@@ -107,17 +104,26 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
   edits.reserve(patch.inserts.size() + patch.deletes.size() + patch.tombstones.size());
   auto batch = repo.begin_write();
 
+  // A live node or a superseded one (a lesser view of a place) can be deleted; the deletion
+  // tombstone replaces a supersession record.
+  bool deletes_superseded = false;
   for (const auto& del : patch.deletes) {
     XMAP_ASSIGN(Held h, lookup(del.id));
-    if (!h.node) {
-      return Error(Code::invalid, "{}no live node {} to delete{}", at(del.line), del.id.to_string(),
-                   h.tomb ? " (it is already deleted)" : "");
+    if (h.node) {
+      XMAP_TRY(account(repo, EntryKind::node, *h.node, -1, summary).with_context(at(del.line)));
+      edits.push_back({EntryKind::node, del.id, std::nullopt});
+    } else {
+      XMAP_ASSIGN(auto superseded, repo.entry(base, EntryKind::superseded, del.id));
+      if (!superseded || !h.tomb)
+        return Error(Code::invalid, "{}no node {} to delete{}", at(del.line), del.id.to_string(),
+                     h.tomb ? " (it is already deleted)" : "");
+      XMAP_TRY(account(repo, EntryKind::tombstone, *h.tomb, -1, summary).with_context(at(del.line)));
+      edits.push_back({EntryKind::superseded, del.id, std::nullopt});
+      deletes_superseded = true;
     }
-    XMAP_TRY(account(repo, EntryKind::node, *h.node, -1, summary).with_context(at(del.line)));
     std::string blob = encode(Tombstone{del.id, std::nullopt});
     summary.bytes += blob.size();
     summary.tombstones += 1;
-    edits.push_back({EntryKind::node, del.id, std::nullopt});
     edits.push_back({EntryKind::tombstone, del.id, batch->add_blob(blob)});
   }
 
@@ -140,15 +146,6 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
     if (t.superseded)
       return Error(Code::invalid, "{}node {}: supersessions are decided by merges (xmap merge --policy match), not recorded",
                    at(b.line), t.id.to_string());
-    if (t.superseded) {
-      const Uuid& by = t.superseded->by;
-      XMAP_ASSIGN(bool live, live_after(by));
-      XMAP_ASSIGN(Held hb, lookup(by));
-      if (!live && !buried.count(by) && !deleted.count(by) && !hb.tomb)
-        return Error(Code::invalid, "{}node {} is superseded by {}, which this state does not know",
-                     at(b.line), t.id.to_string(), by.to_string());
-      XMAP_TRY(check_chain(repo, base, patch, t.id).with_context(at(b.line)));
-    }
     std::string blob = encode(t);
     summary.bytes += blob.size();
     summary.tombstones += 1;
@@ -156,6 +153,7 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
   }
 
   std::string buffer;
+  std::map<Oid, std::string> new_blobs;  // node blobs still in the batch
   for (const auto& ins : patch.inserts) {
     const Node& n = ins.node;
     XMAP_ASSIGN(Held h, lookup(n.id));
@@ -184,14 +182,28 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
     summary.nodes += 1;
     summary.edges += n.edges.size();
     summary.bytes += buffer.size();
-    edits.push_back({EntryKind::node, n.id, batch->add_blob(buffer)});
+    Oid blob = batch->add_blob(buffer);
+    if (!patch.matches.empty()) new_blobs.emplace(blob, buffer);  // match lines may move it
+    edits.push_back({EntryKind::node, n.id, blob});
   }
 
-  // Deleting a node that has matches, or visiting one, changes what Γ_M derives for it and
-  // its partners (derive.h).
+  // Deleting a node that has matches, visiting one, or a match line changes what Γ_M derives
+  // for it and its partners (derive.h).
+  bool derive_needed = !patch.visits.empty() || !patch.matches.empty() || deletes_superseded;
+  for (const auto& del : patch.deletes) {
+    if (derive_needed) break;
+    XMAP_ASSIGN(auto list, repo.entry(base, EntryKind::matches, del.id));
+    XMAP_ASSIGN(auto memory, repo.entry(base, EntryKind::memory, del.id));
+    derive_needed = list || memory;
+  }
+  if (!derive_needed) return finish_patch(repo, *batch, head, base, edits, summary, patch, options);
   StateOverlay state(repo, base, summary);
-  for (const StateEdit& e : edits) state.assume(e.kind, e.id, e.blob);
+  for (const StateEdit& e : edits) {
+    auto it = e.blob ? new_blobs.find(*e.blob) : new_blobs.end();
+    XMAP_TRY(state.assume(e.kind, e.id, e.blob, it == new_blobs.end() ? std::string_view() : std::string_view(it->second)));
+  }
   Deriver derive(state, *batch, repo.format().choice);
+  for (const auto& ins : patch.inserts) derive.know(ins.node);
   std::set<Uuid> rederive;
   for (const auto& del : patch.deletes) {
     XMAP_ASSIGN(auto list, state.get(EntryKind::matches, del.id));
@@ -202,34 +214,46 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
     XMAP_TRY(derive.forget(del.id, partners));
     rederive.insert(partners.begin(), partners.end());
   }
-  for (const auto& v : patch.visits) {
-    XMAP_ASSIGN(auto content, state.content(v.id));
-    XMAP_ASSIGN(bool gone, state.deleted(v.id));
+  auto holds = [&](const Uuid& id, size_t line, const char* what) -> Status {
+    XMAP_ASSIGN(auto content, state.content(id));
+    XMAP_ASSIGN(bool gone, state.deleted(id));
     if (!content || gone)
-      return Error(Code::invalid, "{}no node {} to visit{}", at(v.line), v.id.to_string(), gone ? " (it is deleted)" : "");
-    PathMemory memory{v.id, {}};
-    XMAP_ASSIGN(auto blob, state.get(EntryKind::memory, v.id));
+      return Error(Code::invalid, "{}no node {} to {}{}", at(line), id.to_string(), what, gone ? " (it is deleted)" : "");
+    return Status::Ok();
+  };
+  std::map<Uuid, std::map<std::string, uint64_t>> visits;
+  for (const auto& v : patch.visits) {
+    XMAP_TRY(holds(v.id, v.line, "visit"));
+    const std::string& agent = v.agent.empty() ? options.agent : v.agent;
+    if (!valid_agent_name(agent)) return Error(Code::invalid, "{}bad agent name '{}'", at(v.line), agent);
+    visits[v.id][agent] += v.count;
+  }
+  for (const auto& [id, counts] : visits) {
+    PathMemory memory{id, {}};
+    XMAP_ASSIGN(auto blob, state.get(EntryKind::memory, id));
     if (blob) {
       XMAP_ASSIGN(memory, repo.read_memory(*blob));
     }
-    memory.visits[options.agent] += v.count;
-    XMAP_TRY(state.set(EntryKind::memory, v.id, batch->add_blob(encode(memory))));
-    derive.set_visits(v.id, memory.total());
-    rederive.insert(v.id);
-    XMAP_ASSIGN(MatchList* list, derive.matches(v.id));
+    for (const auto& [agent, n] : counts) memory.visits[agent] += n;
+    XMAP_TRY(state.set(EntryKind::memory, id, batch->add_blob(encode(memory))));
+    derive.set_visits(id, memory.total());
+    rederive.insert(id);
+  }
+  for (const auto& m : patch.matches) {
+    XMAP_TRY(holds(m.a, m.line, "match"));
+    XMAP_TRY(holds(m.b, m.line, "match"));
+    XMAP_TRY(derive.add_match(m.a, m.b, m.score, m.inliers, m.pose));
+    rederive.insert(m.a);
+    rederive.insert(m.b);
+  }
+  for (const Uuid& id : std::set<Uuid>(rederive)) {
+    XMAP_ASSIGN(MatchList* list, derive.matches(id));
     for (const Match& m : list->matches) rederive.insert(m.other);
   }
   for (const Uuid& id : rederive) XMAP_TRY(derive.rederive(id));
   XMAP_TRY(derive.flush());
   XMAP_ASSIGN(edits, state.edits());
-  XMAP_ASSIGN(Oid tree, batch->edit_state(base, edits, state.summary()));
-  size_t n_ins = patch.inserts.size(), n_del = patch.deletes.size() + patch.tombstones.size();
-  std::string subject = options.subject;
-  if (subject.empty()) subject = fmt::format("record {} inserted, {} deleted", n_ins, n_del);
-  Oid parents[] = {head};
-  XMAP_ASSIGN(CommitInfo commit, commit_and_advance(repo, *batch, tree, parents, options,
-                                                    patch_message(subject, options.agent, n_ins, n_del)));
-  return PatchResult{std::move(commit), n_ins, n_del};
+  return finish_patch(repo, *batch, head, base, edits, state.summary(), patch, options);
 }
 
 }  // namespace xmap

@@ -17,14 +17,21 @@ struct PatchInput {
   struct Insert { Node node; size_t line; };
   struct Delete { Uuid id; size_t line; };
   struct Bury { Tombstone tombstone; size_t line; };  // an explicit tombstone line
-  // The localiser matched node `id` `count` more times: path memory (Section IV-E).
-  struct Visit { Uuid id; uint64_t count; size_t line; };
+  // The localiser matched node `id` `count` more times: path memory (Section IV-E). `agent`
+  // empty: the recording agent.
+  struct Visit { Uuid id; uint64_t count; size_t line; std::string agent = {}; };
+  // A localiser verdict that two nodes show one place, as `xmap export` writes it: `pose` is
+  // the greater id's pose in the smaller's frame.
+  struct MatchLine { Uuid a, b; float score; uint32_t inliers; Pose pose; size_t line; };
   std::vector<Insert> inserts;
   std::vector<Delete> deletes;
   std::vector<Bury> tombstones;
   std::vector<Visit> visits;
+  std::vector<MatchLine> matches;
 
-  bool empty() const { return inserts.empty() && deletes.empty() && tombstones.empty() && visits.empty(); }
+  bool empty() const {
+    return inserts.empty() && deletes.empty() && tombstones.empty() && visits.empty() && matches.empty();
+  }
 };
 
 // Parses JSON lines. `text` must be followed by at least kJsonPadding readable bytes (use
@@ -42,6 +49,9 @@ std::string make_padded(std::string s);
 // parse_patch_jsonl reads back to the identical node.
 void node_to_json(const Node& n, std::string& out);
 void tombstone_to_json(const Tombstone& t, std::string& out);
+// One line per pair (from the smaller id's list) and per (node, agent) of path memory.
+void match_to_json(const Uuid& id, const Match& m, std::string& out);
+void visit_to_json(const Uuid& id, const std::string& agent, uint64_t count, std::string& out);
 void append_json_string(std::string_view s, std::string& out);
 
 }  // namespace xmap

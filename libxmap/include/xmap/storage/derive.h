@@ -40,6 +40,10 @@ class Deriver {
       : state_(state), batch_(batch), choice_(choice) {}
 
   Result<Rank> rank(const Uuid& id);
+  // The content of a node not yet in the object store (recorded in the same patch).
+  void know(const Node& node) {
+    if (choice_ != Choice::memory) ranks_[node.id] = Rank{intrinsic_value(node, choice_), node.id};
+  }
   // Path memory of `id` changed to `total` visits (its blob may not be readable yet).
   void set_visits(const Uuid& id, uint64_t total) {
     if (choice_ == Choice::memory) ranks_[id] = Rank{static_cast<double>(total), id};

@@ -31,7 +31,8 @@ class StateOverlay {
   Status set(EntryKind kind, const Uuid& id, std::optional<Oid> blob, std::string_view data = {});
 
   // Sets an entry the caller has already counted in the summary it passed in.
-  void assume(EntryKind kind, const Uuid& id, std::optional<Oid> blob) { edits_[Key{kind, id}] = blob; }
+  // A blob not yet in the object store must come with its `data`.
+  Status assume(EntryKind kind, const Uuid& id, std::optional<Oid> blob, std::string_view data = {});
 
   // The node content of `id` wherever it is (nodes/ or superseded/), nullopt when neither.
   Result<std::optional<Oid>> content(const Uuid& id) const;
