@@ -1,4 +1,4 @@
-// bench_merge: `xmap merge b` (Γ∪) of two divergent histories against `git merge-tree
+// bench_merge: `xmap merge --policy union b` (Γ∪) of two divergent histories against `git merge-tree
 // --write-tree main b` on the same two commits.
 //
 // Target: xmap merge no slower than git merge-tree (ratio xmap / git <= 1.0).
@@ -79,7 +79,7 @@ int run(int argc, char** argv) {
     bench::run_ok({.argv = {"rm", "-rf", work}});
     bench::run_ok({.argv = {"cp", "-a", a, work}});
   };
-  const std::vector<std::string> xmap_cmd = bench::xmap_argv(xmap, work, {"merge", "b"});
+  const std::vector<std::string> xmap_cmd = bench::xmap_argv(xmap, work, {"merge", "--policy", "union", "b"});
   const std::vector<std::string> git_cmd = bench::git_argv(work, {"merge-tree", "--write-tree", "main", "b"});
   const std::vector<std::string> git_check = bench::git_argv(work, {"merge-tree", "--write-tree", "--name-only", "main", "b"});
 

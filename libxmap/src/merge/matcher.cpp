@@ -7,6 +7,7 @@
 #include <cstring>
 #include <random>
 #include <unordered_map>
+#include <utility>
 
 #include <Eigen/Geometry>
 
@@ -30,7 +31,15 @@ bool informative(uint32_t w) {
   return ones >= 4 && ones <= 28;
 }
 
-uint32_t hamming(const uint8_t* a, const uint8_t* b, size_t n) {
+// The hot loops are built twice, with and without the POPCNT instruction (baseline x86-64 has
+// none and GCC then calls a library routine); the loader picks one for the CPU.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define XMAP_POPCNT_CLONES __attribute__((target_clones("popcnt", "default")))
+#else
+#define XMAP_POPCNT_CLONES
+#endif
+
+inline uint32_t hamming(const uint8_t* a, const uint8_t* b, size_t n) {
   uint32_t d = 0;
   size_t i = 0;
   for (; i + 8 <= n; i += 8) {
@@ -49,7 +58,7 @@ bool comparable(const Node& a, const Node& b) {
 }
 
 // Mutual nearest neighbours with the ratio test applied from `a`'s side.
-std::vector<std::pair<uint32_t, uint32_t>> match_descriptors(const Node& a, const Node& b,
+XMAP_POPCNT_CLONES std::vector<std::pair<uint32_t, uint32_t>> match_descriptors(const Node& a, const Node& b,
                                                              const DescriptorMatcherParams& p) {
   const size_t sz = a.descriptors.size;
   const uint32_t na = a.descriptors.count(), nb = b.descriptors.count();
@@ -80,6 +89,18 @@ uint64_t pair_seed(const Uuid& a, const Uuid& b) {
   for (int i = 0; i < 16; ++i) s = (s ^ a.bytes[size_t(i)]) * 0x100000001b3ull;
   for (int i = 0; i < 16; ++i) s = (s ^ b.bytes[size_t(i)]) * 0x100000001b3ull;
   return s;
+}
+
+// RANSAC iterations that draw at least one all-inlier sample of `size` points with
+// probability p.ransac_confidence when a fraction `w` of the correspondences are inliers (the
+// standard adaptive stopping rule). A function of the pair's own samples, so a pair is still
+// decided alike everywhere.
+uint32_t ransac_needed(double w, int size, const DescriptorMatcherParams& p) {
+  double all = std::pow(w, size);
+  if (all >= 1) return 1;
+  if (all <= 0) return p.ransac_iterations;
+  double k = std::ceil(std::log(1 - double(p.ransac_confidence)) / std::log(1 - all));
+  return k >= double(p.ransac_iterations) ? p.ransac_iterations : std::max(1u, uint32_t(k));
 }
 
 struct Geometry {
@@ -118,13 +139,17 @@ std::optional<Geometry> verify_landmarks(const std::vector<Eigen::Vector3d>& pa,
   };
   Eigen::Matrix4d best;
   uint32_t best_count = 0;
-  for (uint32_t it = 0; it < p.ransac_iterations; ++it) {
+  for (uint32_t it = 0, needed = p.ransac_iterations; it < needed; ++it) {
     size_t i = pick(rng), j = pick(rng), k = pick(rng);
     if (i == j || j == k || i == k) continue;
     auto T = fit({i, j, k});
     if (!T) continue;
     uint32_t c = count(*T, nullptr);
-    if (c > best_count) { best_count = c; best = *T; }
+    if (c > best_count) {
+      best_count = c;
+      best = *T;
+      needed = std::min(needed, ransac_needed(double(c) / double(n), 3, p));
+    }
   }
   if (best_count < 3) return std::nullopt;
   std::vector<size_t> in;
@@ -151,7 +176,7 @@ std::optional<Geometry> verify_keypoints(const std::vector<Eigen::Vector2d>& pa,
   std::uniform_int_distribution<size_t> pick(0, n - 1);
   const double tol2 = double(p.keypoint_error) * p.keypoint_error;
   uint32_t best = 0;
-  for (uint32_t it = 0; it < p.ransac_iterations; ++it) {
+  for (uint32_t it = 0, needed = p.ransac_iterations; it < needed; ++it) {
     size_t i = pick(rng), j = pick(rng);
     if (i == j) continue;
     // Similarity as a complex affine map: a = s * b + t with s, t complex.
@@ -164,11 +189,51 @@ std::optional<Geometry> verify_keypoints(const std::vector<Eigen::Vector2d>& pa,
       std::complex<double> q = s * std::complex<double>(pb[k].x(), pb[k].y()) + t;
       if (std::norm(q - std::complex<double>(pa[k].x(), pa[k].y())) <= tol2) ++c;
     }
-    best = std::max(best, c);
+    if (c > best) {
+      best = c;
+      needed = std::min(needed, ransac_needed(double(c) / double(n), 2, p));
+    }
   }
   Geometry g;
   g.inliers = best;
   return g;
+}
+
+// LSD radix sort of the bits from `low` up, 16 at a time, through `tmp`; digits that every
+// value shares are skipped.
+void radix_sort(std::vector<uint64_t>& v, unsigned low, std::vector<uint64_t>& tmp) {
+  tmp.resize(v.size());
+  std::vector<size_t> count(size_t(1) << 16);
+  for (unsigned shift = low; shift < 64; shift += 16) {
+    std::fill(count.begin(), count.end(), 0);
+    for (uint64_t x : v) ++count[(x >> shift) & 0xffff];
+    if (std::any_of(count.begin(), count.end(), [&](size_t c) { return c == v.size(); })) continue;
+    size_t sum = 0;
+    for (size_t& c : count) sum += std::exchange(c, sum);
+    for (uint64_t x : v) tmp[count[(x >> shift) & 0xffff]++] = x;
+    v.swap(tmp);
+  }
+}
+
+size_t words_of(const Node& n) {
+  const Descriptors& d = n.descriptors;
+  return d.kind.empty() || d.size < 4 ? 0 : d.size / 4;
+}
+
+// The informative words at position `w` of every descriptor of `nodes`, as (word << 32 |
+// node index), sorted.
+XMAP_POPCNT_CLONES void word_keys(std::span<const Node> nodes, size_t w, std::vector<uint64_t>& keys,
+                                  std::vector<uint64_t>& tmp) {
+  keys.clear();
+  for (size_t j = 0; j < nodes.size(); ++j) {
+    if (words_of(nodes[j]) <= w) continue;
+    const Descriptors& d = nodes[j].descriptors;
+    for (uint32_t k = 0; k < d.count(); ++k) {
+      uint32_t v = word_at(d.data.data() + size_t(k) * d.size, w);
+      if (informative(v)) keys.push_back(uint64_t(v) << 32 | j);
+    }
+  }
+  radix_sort(keys, 32, tmp);
 }
 
 class DescriptorMatcher final : public Matcher {
@@ -179,35 +244,39 @@ class DescriptorMatcher final : public Matcher {
   Result<std::vector<MatchPair>> match(std::span<const Node> a, std::span<const Node> b,
                                        MatcherStats* stats) override {
     auto t0 = Clock::now();
-    // Inverted index over b: (word position, word) -> b nodes, one entry per descriptor.
-    std::unordered_map<uint64_t, std::vector<uint32_t>> index;
-    for (size_t j = 0; j < b.size(); ++j) {
-      const Descriptors& d = b[j].descriptors;
-      if (d.kind.empty() || d.size < 4) continue;
-      const size_t words = d.size / 4;
-      for (uint32_t k = 0; k < d.count(); ++k)
-        for (size_t w = 0; w < words; ++w) {
-          uint32_t v = word_at(d.data.data() + size_t(k) * d.size, w);
-          if (informative(v)) index[uint64_t(w) << 32 | v].push_back(uint32_t(j));
-        }
+    if (a.size() > UINT32_MAX || b.size() > UINT32_MAX)
+      return Error(Code::invalid, "the matcher takes at most 2^32 nodes a side");
+    // Multi-index hashing as a sort-merge join, one word position at a time (so that the
+    // buffers stay small and are reused): equal words at one position of a descriptor of a[i]
+    // and one of b[j] are a collision of (i, j).
+    size_t positions = 0;
+    for (const Node& n : a) positions = std::max(positions, words_of(n));
+    std::vector<uint64_t> ka, kb, tmp;
+    std::vector<uint64_t> hits;  // (i << 32 | j), once per collision
+    for (size_t w = 0; w < positions; ++w) {
+      word_keys(a, w, ka, tmp);
+      word_keys(b, w, kb, tmp);
+      for (size_t x = 0, y = 0; x < ka.size() && y < kb.size();) {
+        uint64_t key_a = ka[x] >> 32, key_b = kb[y] >> 32;
+        if (key_a < key_b) { ++x; continue; }
+        if (key_b < key_a) { ++y; continue; }
+        size_t x_end = x, y_end = y;
+        while (x_end < ka.size() && ka[x_end] >> 32 == key_a) ++x_end;
+        while (y_end < kb.size() && kb[y_end] >> 32 == key_b) ++y_end;
+        for (size_t u = x; u < x_end; ++u)
+          for (size_t v = y; v < y_end; ++v) hits.push_back(ka[u] << 32 | (kb[v] & 0xffffffffu));
+        x = x_end;
+        y = y_end;
+      }
     }
+    radix_sort(hits, 0, tmp);
     std::vector<std::pair<size_t, size_t>> candidates;
-    std::unordered_map<uint32_t, uint32_t> votes;
-    for (size_t i = 0; i < a.size(); ++i) {
-      const Descriptors& d = a[i].descriptors;
-      if (d.kind.empty() || d.size < 4) continue;
-      votes.clear();
-      const size_t words = d.size / 4;
-      for (uint32_t k = 0; k < d.count(); ++k)
-        for (size_t w = 0; w < words; ++w) {
-          uint32_t v = word_at(d.data.data() + size_t(k) * d.size, w);
-          if (!informative(v)) continue;
-          auto it = index.find(uint64_t(w) << 32 | v);
-          if (it == index.end()) continue;
-          for (uint32_t j : it->second) ++votes[j];
-        }
-      for (auto [j, n] : votes)
-        if (n >= p_.min_collisions && comparable(a[i], b[j])) candidates.emplace_back(i, j);
+    for (size_t x = 0; x < hits.size();) {
+      size_t end = x;
+      while (end < hits.size() && hits[end] == hits[x]) ++end;
+      size_t i = hits[x] >> 32, j = hits[x] & 0xffffffffu;
+      if (end - x >= p_.min_collisions && comparable(a[i], b[j])) candidates.emplace_back(i, j);
+      x = end;
     }
     std::sort(candidates.begin(), candidates.end());
     auto t1 = Clock::now();

@@ -52,7 +52,10 @@ struct DescriptorMatcherParams {
   float min_score = 0.05f;
   // Geometry: RANSAC over landmark correspondences (rigid 3D), or keypoints (2D similarity)
   // when either node has no landmarks; inliers recounted at a fixed error.
+  // At most this many iterations; fewer once the best sample so far says an all-inlier sample
+  // has been drawn with this confidence (adaptive stopping).
   uint32_t ransac_iterations = 256;
+  float ransac_confidence = 0.999f;
   float landmark_error = 0.10f;  // metres
   float keypoint_error = 4.0f;   // pixels
   uint32_t min_inliers = 15;
