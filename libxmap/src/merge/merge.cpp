@@ -98,8 +98,11 @@ Result<MergeOutcome> merge_states(Repository& repo, WriteBatch& batch, const Oid
     out.tree = ours;
     return out;
   }
+  // Γ_M needs what we hold that the base does not (V); Γ∪ only what theirs changed, and looks
+  // up the rest, which is cheaper than walking our side's changes (bench_merge).
+  const bool need_ours = options.policy == MergePolicy::match;
   std::vector<RawChange> diff_ours, diff_theirs;
-  XMAP_TRY(repo.diff_states(base, ours, diff_ours));
+  if (need_ours) XMAP_TRY(repo.diff_states(base, ours, diff_ours));
   XMAP_TRY(repo.diff_states(base, theirs, diff_theirs));
   XMAP_ASSIGN(Summary summary, repo.summary(ours));
   StateOverlay state(repo, ours, summary);
@@ -113,11 +116,12 @@ Result<MergeOutcome> merge_states(Repository& repo, WriteBatch& batch, const Oid
   }
   for (const RawChange& c : diff_theirs) {
     theirs_changed.emplace(Key{c.kind, c.id}, &c);
-    if (!ours_changed.count(Key{c.kind, c.id})) state.know(c.kind, c.id, c.old_blob);
+    if (need_ours && !ours_changed.count(Key{c.kind, c.id})) state.know(c.kind, c.id, c.old_blob);
   }
   auto theirs_get = [&](EntryKind k, const Uuid& id) -> Result<std::optional<Oid>> {
     if (auto it = theirs_changed.find(Key{k, id}); it != theirs_changed.end()) return it->second->new_blob;
     if (auto it = ours_changed.find(Key{k, id}); it != ours_changed.end()) return it->second->old_blob;
+    if (!need_ours) return repo.entry(base, k, id);  // theirs did not change it: the base's
     return state.original(k, id);
   };
   auto is_deletion = [&](const std::optional<Oid>& tomb) -> Result<bool> {

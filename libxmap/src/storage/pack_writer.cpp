@@ -93,6 +93,21 @@ Oid hash_object(ObjectType type, std::string_view data) {
 PackWriter::PackWriter(std::string pack_dir, bool durable, std::function<bool(const Oid&)> exists)
     : pack_dir_(std::move(pack_dir)), durable_(durable), exists_(std::move(exists)) {}
 
+void PackWriter::StreamEnd::operator()(z_stream_s* z) const {
+  deflateEnd(z);
+  delete z;
+}
+
+z_stream& PackWriter::stream(int level) {
+  auto& s = streams_[level == Z_NO_COMPRESSION ? 0 : 1];
+  if (!s) {
+    auto z = std::make_unique<z_stream>();
+    if (deflateInit(z.get(), level) != Z_OK) throw std::bad_alloc();
+    s.reset(z.release());
+  }
+  return *s;
+}
+
 Oid PackWriter::add(ObjectType type, std::string_view data) {
   Oid id = hash_object(type, data);
   add(type, data, id);
@@ -117,10 +132,14 @@ void PackWriter::add(ObjectType type, std::string_view data, const Oid& id) {
   out[n++] = static_cast<char>(c);
   // Descriptors do not compress; small objects (trees, small nodes) do a little, cheaply.
   int level = data.size() > 4096 ? Z_NO_COMPRESSION : Z_BEST_SPEED;
-  uLongf out_len = bound;
-  int rc = compress2(reinterpret_cast<Bytef*>(out + n), &out_len, reinterpret_cast<const Bytef*>(data.data()),
-                     data.size(), level);
-  if (rc != Z_OK) throw std::bad_alloc();  // only Z_MEM_ERROR is possible with a sized buffer
+  z_stream& z = stream(level);
+  z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(data.data()));
+  z.avail_in = uInt(data.size());
+  z.next_out = reinterpret_cast<Bytef*>(out + n);
+  z.avail_out = uInt(bound);
+  int rc = deflate(&z, Z_FINISH);
+  uLong out_len = z.total_out;
+  if (deflateReset(&z) != Z_OK || rc != Z_STREAM_END) throw std::bad_alloc();  // the buffer is sized
   chunk.size = n + out_len;
   uint32_t crc = static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(out), uInt(chunk.size)));
   entries_.push_back({id, 12 + body_size_, crc});

@@ -13,6 +13,8 @@
 #include "xmap/status.h"
 #include "xmap/storage/repository.h"
 
+struct z_stream_s;
+
 namespace xmap {
 
 enum class ObjectType : uint8_t { commit = 1, tree = 2, blob = 3 };
@@ -61,6 +63,14 @@ class PackWriter {
     }
   };
   std::unordered_set<Oid, OidHash> seen_;
+  // One deflate stream per level, reset between objects: a fresh stream per object (what
+  // compress2 does) allocates and frees ~270 KB each time, and on small objects such as
+  // trees that was a third of a merge's write time (perf, bench_merge).
+  struct StreamEnd {
+    void operator()(z_stream_s* z) const;
+  };
+  std::unique_ptr<z_stream_s, StreamEnd> streams_[2];
+  z_stream_s& stream(int level);
 };
 
 }  // namespace xmap
