@@ -45,7 +45,8 @@ void print_merge(Context& ctx, const MergeResult& r, bool json) {
     case MergeResult::Kind::merged:
       *ctx.out << fmt::format("merged {} state {}: {} inserted, {} deleted", r.head.id.short_hex(),
                               r.head.tree.short_hex(), r.stats.inserted, r.stats.deleted);
-      if (r.stats.compared)
+      // Decisions also change without the localiser (path memory re-ranks a matched pair).
+      if (r.stats.compared || r.stats.superseded || r.stats.revived)
         *ctx.out << fmt::format("; {} pairs matched, {} superseded", r.stats.matched, r.stats.superseded);
       if (r.stats.revived) *ctx.out << fmt::format(", {} revived", r.stats.revived);
       *ctx.out << "\n";

@@ -12,6 +12,7 @@ set(XMAP_SHELL_TESTS
   t1700-fsck
   t1800-git-compat
   t2000-merge
+  t2050-match
   t2100-transport
   t2200-hooks
   t2300-simulate

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-test_description='xmap merge: Γ∪ over histories fetched with real git, symmetric, idempotent,
-fast-forwarding, refusing what cannot be merged and writing nothing when it refuses'
+test_description='xmap merge: Γ∪ (--policy union) and the default Γ_M (match) over histories
+fetched with real git, symmetric, idempotent, fast-forwarding, refusing what cannot be merged
+(and a choice policy other than the one the map was made with) and writing nothing when it
+refuses'
 . "$(dirname "$0")/test-lib.sh"
 
 fetch() { # INTO FROM NAME: git fetch FROM's main into INTO's refs/remotes/NAME/main
@@ -19,15 +21,17 @@ test_expect_success 'setup: two robots with a common history and divergent foray
 	make_nodes 2 c0000000 --agent=robot2 >b-patch.jsonl &&
 	xmap -C b.xmap record --nodes "$TRASH/b-patch.jsonl" -m "robot2 foray" >/dev/null &&
 	fetch a.xmap b.xmap b && fetch b.xmap a.xmap a &&
-	git clone --quiet --bare a.xmap a2.xmap && git clone --quiet --bare b.xmap b2.xmap
+	git clone --quiet --bare a.xmap a2.xmap && git clone --quiet --bare b.xmap b2.xmap &&
+	git clone --quiet --bare a.xmap a3.xmap && fetch a3.xmap b.xmap b
 '
 
-test_expect_success 'merge makes a merge commit whose tree is the union' '
-	xmap -C a.xmap merge b/main >out &&
+test_expect_success 'merge --policy union makes a merge commit whose tree is the union' '
+	xmap -C a.xmap merge --policy union b/main >out &&
 	grep "^merged [0-9a-f]\{12\} state [0-9a-f]\{12\}: 2 inserted, 0 deleted\$" out &&
 	test "$(git -C a.xmap rev-list --parents -n1 HEAD | wc -w)" = 3 &&
 	git -C a.xmap log -1 --format=%B >msg &&
 	grep "^Merge b/main\$" msg && grep "^Xmap-Policy: union\$" msg &&
+	! grep "^Xmap-Matched:" msg &&
 	xmap -C a.xmap stats --json >stats &&
 	test "$(json_get stats "j[\"nodes\"]")" = 8 &&
 	test "$(json_get stats "j[\"tombstones\"]")" = 1 &&
@@ -36,10 +40,27 @@ test_expect_success 'merge makes a merge commit whose tree is the union' '
 '
 
 test_expect_success 'merging the other way round gives the same state id' '
-	xmap -C b.xmap merge a/main >out &&
+	xmap -C b.xmap merge --policy union a/main >out &&
 	grep ": 3 inserted, 1 deleted\$" out &&
 	test "$(xmap -C a.xmap state)" = "$(xmap -C b.xmap state)" &&
 	test "$(git -C a.xmap rev-parse HEAD)" != "$(git -C b.xmap rev-parse HEAD)"
+'
+
+test_expect_success 'the default policy is match; with nothing to match it makes the union' '
+	xmap -C a3.xmap merge b/main >out &&
+	grep "^merged [0-9a-f]\{12\} state [0-9a-f]\{12\}: 2 inserted, 0 deleted; 0 pairs matched, 0 superseded\$" out &&
+	git -C a3.xmap log -1 --format=%B >msg &&
+	grep "^Xmap-Policy: match\$" msg &&
+	grep "^Xmap-Matched: 0\$" msg && grep "^Xmap-Superseded: 0\$" msg &&
+	test "$(xmap -C a3.xmap state)" = "$(xmap -C a.xmap state)" &&
+	git -C a3.xmap update-ref refs/heads/main main^1 &&
+	xmap -C a3.xmap merge --json b/main >out &&
+	test "$(json_get out "j[\"kind\"]")" = merged &&
+	test "$(json_get out "j[\"compared\"]")" = 5 &&
+	test "$(json_get out "j[\"matched\"]")" = 0 &&
+	test "$(json_get out "j[\"matches\"]")" = "[]" &&
+	test "$(json_get out "j[\"state\"]")" = "$(git -C a.xmap rev-parse HEAD^{tree})" &&
+	xmap -C a3.xmap fsck >/dev/null
 '
 
 test_expect_success 'merging again is a no-op' '
@@ -82,12 +103,32 @@ test_expect_success 'a node with different content on the two sides is a conflic
 	test_repo_unchanged b2.xmap before
 '
 
-test_expect_success 'unknown revision and Γ_M before the localiser' '
+test_expect_success 'unknown revision, unknown policy, a choice policy the map was not made with' '
 	test_must_fail --code=128 xmap -C a.xmap merge no-such-ref 2>err &&
 	grep "^fatal: unknown revision .no-such-ref." err &&
-	test_must_fail --code=1 xmap -C b2.xmap merge --policy match c/main 2>err &&
-	grep "not available yet" err &&
-	test_must_fail --code=129 xmap -C a.xmap merge --policy bogus b/main 2>/dev/null
+	fetch a3.xmap b2.xmap b2 &&
+	repo_snapshot a3.xmap before &&
+	test_must_fail --code=129 xmap -C a3.xmap merge --policy bogus b2/main 2>err &&
+	grep "^--policy: bogus not in {union,match}" err &&
+	test_repo_unchanged a3.xmap before &&
+	test_must_fail --code=129 xmap -C a3.xmap merge --choice bogus b2/main 2>err &&
+	grep "^--choice: bogus not in {inliers,appearance,memory}" err &&
+	test_repo_unchanged a3.xmap before &&
+	for choice in appearance memory
+	do
+		test_must_fail --code=1 xmap -C a3.xmap merge --choice $choice b2/main >out 2>err &&
+		test_must_be_empty out &&
+		echo "error: this map chooses by inliers (fixed when it was made); a fleet must use one choice policy" >expect &&
+		test_cmp expect err &&
+		test_repo_unchanged a3.xmap before || return 1
+	done &&
+	test_must_fail --code=1 xmap -C a3.xmap merge --choice memory HEAD 2>err &&
+	test_cmp expect err &&
+	test_repo_unchanged a3.xmap before &&
+	xmap -C a3.xmap merge --choice inliers b2/main >out &&
+	grep "^merged .*: 1 inserted, 0 deleted" out &&
+	git -C a3.xmap log -1 --format=%B >msg &&
+	grep "^Xmap-Policy: match\$" msg
 '
 
 test_done

@@ -71,7 +71,9 @@ test_expect_success 'fetch brings only the new patch; pull merges it; both conve
 	make_nodes 2 c0000000 --agent=robot1 >f3.jsonl &&
 	xmap -C a.xmap record --nodes "$TRASH/f3.jsonl" >/dev/null &&
 	xmap -C a.xmap pull -q b >out &&
-	grep "^merged .*: 3 inserted, 0 deleted\$" out &&
+	grep "^merged .*: 3 inserted, 0 deleted; 0 pairs matched, 0 superseded\$" out &&
+	git -C a.xmap log -1 --format=%B >msg &&
+	grep "^Merge b/main\$" msg && grep "^Xmap-Policy: match\$" msg &&
 	xmap -C b.xmap pull -q origin >out &&
 	grep "^fast-forward" out &&
 	test "$(xmap -C a.xmap state)" = "$(xmap -C b.xmap state)" &&
@@ -112,7 +114,10 @@ test_expect_success 'a real git daemon on 127.0.0.1 serves clone, fetch and (whe
 	xmap -C d.xmap push -q origin &&
 	test "$(git -C central.xmap rev-parse main)" = "$(git -C d.xmap rev-parse main)" &&
 	xmap -C b.xmap remote add central "git://127.0.0.1:$port/central.xmap" &&
-	xmap -C b.xmap pull -q central >/dev/null &&
+	xmap -C b.xmap pull -q --policy union central >out &&
+	grep "^merged [0-9a-f]\{12\} state [0-9a-f]\{12\}: 3 inserted, 0 deleted\$" out &&
+	git -C b.xmap log -1 --format=%B >msg &&
+	grep "^Merge central/main\$" msg && grep "^Xmap-Policy: union\$" msg &&
 	xmap -C b.xmap fsck >/dev/null &&
 	daemon_stop
 '

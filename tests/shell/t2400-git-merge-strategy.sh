@@ -69,10 +69,10 @@ test_expect_success 'git merge -s xmap commits the state xmap merge makes' '
 	git clone --quiet --bare central.git x1.xmap &&
 	git -C x1.xmap fetch --quiet "$TRASH/r2.xmap" main:refs/remotes/r2/main &&
 	xmap -C x1.xmap merge r2/main >xmap-out &&
-	grep "^merged .*: 2 inserted, 1 deleted\$" xmap-out &&
+	grep "^merged .*: 2 inserted, 1 deleted; 0 pairs matched, 0 superseded\$" xmap-out &&
 	before=$(git -C work rev-parse HEAD) &&
 	git -C work merge --no-edit -s xmap r2/main >out &&
-	grep "^xmap union: state [0-9a-f]\{12\}: 2 inserted, 1 deleted\$" out &&
+	grep "^xmap match: state [0-9a-f]\{12\}: 2 inserted, 1 deleted\$" out &&
 	test "$(git -C work rev-parse HEAD^{tree})" = "$(xmap -C x1.xmap state)" &&
 	test "$(git -C work rev-parse HEAD^1)" = "$before" &&
 	test "$(git -C work rev-parse HEAD^2)" = "$(git -C r2.xmap rev-parse main)" &&
@@ -97,7 +97,7 @@ test_expect_success 'git pull -s xmap REMOTE BRANCH gives the state xmap pull gi
 	xmap clone -q central.git x2.xmap &&
 	xmap -C x2.xmap pull -q "$TRASH/r2.xmap" >/dev/null &&
 	git -C work2 pull --quiet --no-edit -s xmap "$TRASH/r2.xmap" main >out &&
-	grep "^xmap union: " out &&
+	grep "^xmap match: " out &&
 	test "$(git -C work2 rev-parse HEAD^{tree})" = "$(xmap -C x2.xmap state)" &&
 	test "$(git -C work2 rev-parse HEAD^{tree})" = "$(git -C work rev-parse HEAD^{tree})" &&
 	test_work_tree_is_head work2 &&
@@ -115,7 +115,7 @@ test_expect_success 'with pull.twohead xmap a plain git pull merges with xmap' '
 	xmap -C r2.xmap pull -q origin >/dev/null &&
 	xmap -C r2.xmap push -q origin &&
 	git -C work3 pull --no-edit >out &&
-	grep "^xmap union: state [0-9a-f]\{12\}: 2 inserted, 1 deleted\$" out &&
+	grep "^xmap match: state [0-9a-f]\{12\}: 2 inserted, 1 deleted\$" out &&
 	xmap -C x3.xmap pull -q origin >/dev/null &&
 	test "$(git -C work3 rev-parse HEAD^{tree})" = "$(xmap -C x3.xmap state)" &&
 	test "$(git -C work3 rev-list --count --merges HEAD)" = 3 &&
@@ -194,7 +194,7 @@ test_expect_success 'the policy: -X policy, else XMAP_MERGE_POLICY, else xmap.po
 	git -C work8 fetch --quiet "$TRASH/r3.xmap" main:refs/remotes/r3/main &&
 	git clone --quiet --bare central.git x4.xmap &&
 	git -C x4.xmap fetch --quiet "$TRASH/r3.xmap" main:refs/remotes/r3/main &&
-	xmap -C x4.xmap merge r3/main >/dev/null &&
+	xmap -C x4.xmap merge --policy union r3/main >/dev/null &&
 	work_snapshot work8 before &&
 	test_must_fail --code=2 git -C work8 merge --no-edit -s xmap -X policy=bogus r3/main 2>err &&
 	grep "^git-merge-xmap: unknown merge policy .bogus.\$" err &&
@@ -214,30 +214,72 @@ test_expect_success 'the policy: -X policy, else XMAP_MERGE_POLICY, else xmap.po
 	git -C work8 reset --quiet --hard HEAD~1 &&
 	XMAP_MERGE_POLICY=union git -C work8 merge --no-edit -s xmap r3/main >out &&
 	grep "^xmap union: " out &&
-	test "$(git -C work8 rev-parse HEAD^{tree})" = "$(xmap -C x4.xmap state)"
+	test "$(git -C work8 rev-parse HEAD^{tree})" = "$(xmap -C x4.xmap state)" &&
+	git -C work8 reset --quiet --hard HEAD~1 &&
+	git -C work8 config xmap.policy union &&
+	git -C work8 merge --no-edit -s xmap r3/main >out &&
+	grep "^xmap union: " out &&
+	git -C work8 reset --quiet --hard HEAD~1 &&
+	XMAP_MERGE_POLICY=match git -C work8 merge --no-edit -s xmap r3/main >out &&
+	grep "^xmap match: " out &&
+	git -C work8 reset --quiet --hard HEAD~1 &&
+	git -C work8 config --unset xmap.policy &&
+	git -C work8 merge --no-edit -s xmap r3/main >out &&
+	grep "^xmap match: " out &&
+	test_work_tree_is_head work8
 '
 
 test_expect_success 'the match policy does what xmap merge --policy match does' '
-	work_clone central.git work10 &&
-	git -C work10 fetch --quiet "$TRASH/r3.xmap" main:refs/remotes/r3/main &&
-	git clone --quiet --bare central.git x5.xmap &&
-	git -C x5.xmap fetch --quiet "$TRASH/r3.xmap" main:refs/remotes/r3/main &&
-	if xmap -C x5.xmap merge --policy match r3/main >/dev/null 2>xmap-err
-	then
-		git -C work10 merge --no-edit -s xmap -X policy=match r3/main >out &&
-		grep "^xmap match: " out &&
-		test "$(git -C work10 rev-parse HEAD^{tree})" = "$(xmap -C x5.xmap state)" &&
-		test_work_tree_is_head work10
-	else
-		work_snapshot work10 before &&
-		test_must_fail --code=2 git -C work10 merge --no-edit -s xmap -X policy=match r3/main 2>err &&
-		sed -n "s/^error: //p" xmap-err >expect &&
-		test -s expect &&
-		sed -n "s/^git-merge-xmap: //p" err >actual &&
-		test_cmp expect actual &&
-		work_snapshot work10 after &&
-		test_cmp before after
-	fi
+	python3 - <<-\EOF &&
+	# Two views of one place, one per file: 64 of its 96 random 32-byte descriptors (32 in
+	# common), 4 bits of each flipped, keypoints moved by a small 2D similarity; the second
+	# view has more quality.vo_inliers. Seeded, so the data is fixed.
+	import base64, json, random
+	r = random.Random(2400)
+	feats = [(bytes(r.getrandbits(8) for _ in range(32)), r.uniform(0, 640), r.uniform(0, 480)) for _ in range(96)]
+	for n, (offset, inliers, dx) in enumerate([(0, 10, 5), (32, 20, -7)], 1):
+	    data, keypoints = bytearray(), []
+	    for d, x, y in feats[offset:offset + 64]:
+	        d = bytearray(d)
+	        for _ in range(4):
+	            b = r.randrange(256)
+	            d[b // 8] ^= 1 << (b % 8)
+	        data += d
+	        keypoints.append([round(0.98 * x - 0.05 * y + dx, 2), round(0.05 * x + 0.98 * y - dx, 2)])
+	    node = {"id": "e1000000-0000-4000-8000-%012x" % n, "quality": {"vo_inliers": inliers},
+	            "descriptors": {"kind": "orb", "bytes": 32, "data": base64.b64encode(bytes(data)).decode()},
+	            "keypoints": keypoints}
+	    open("view%d.jsonl" % n, "w").write(json.dumps(node) + "\n")
+	EOF
+	V1=$(uuid 1 e1000000) V2=$(uuid 2 e1000000) &&
+	git clone --quiet --bare central.git m1.xmap &&
+	git clone --quiet --bare central.git m2.xmap &&
+	xmap -C m1.xmap record --nodes "$TRASH/view1.jsonl" >/dev/null &&
+	xmap -C m2.xmap record --nodes "$TRASH/view2.jsonl" >/dev/null &&
+	git clone --quiet --bare m1.xmap x5.xmap &&
+	git -C x5.xmap fetch --quiet "$TRASH/m2.xmap" main:refs/remotes/m2/main &&
+	xmap -C x5.xmap merge --policy match m2/main >xmap-out &&
+	grep "^merged .*: 1 inserted, 0 deleted; 1 pairs matched, 1 superseded\$" xmap-out &&
+	work_clone m1.xmap work10 &&
+	git -C work10 fetch --quiet "$TRASH/m2.xmap" main:refs/remotes/m2/main &&
+	git -C work10 merge --no-edit -s xmap -X policy=match m2/main >out &&
+	grep "^xmap match: state [0-9a-f]\{12\}: 1 inserted, 0 deleted\$" out &&
+	test "$(git -C work10 rev-parse HEAD^{tree})" = "$(xmap -C x5.xmap state)" &&
+	test_work_tree_is_head work10 &&
+	test -f work10/superseded/*/*/$V1 && test -f work10/tombstones/*/*/$V1 &&
+	test -f work10/matches/*/*/$V2 && test -f work10/nodes/*/*/$V2 &&
+	! test -f work10/nodes/*/*/$V1 &&
+	xmap -C work10 show "$V1" >show &&
+	grep "^superseded-by $V2 " show &&
+	xmap -C work10 fsck >/dev/null &&
+	git -C work10 fsck --strict --no-progress &&
+	git -C work10 reset --quiet --hard HEAD~1 &&
+	git -C work10 merge --no-edit -s xmap -X policy=union m2/main >out &&
+	grep "^xmap union: state [0-9a-f]\{12\}: 1 inserted, 0 deleted\$" out &&
+	test "$(git -C work10 rev-parse HEAD^{tree})" != "$(xmap -C x5.xmap state)" &&
+	xmap -C work10 show "$V1" >show &&
+	grep "^status live\$" show &&
+	test_work_tree_is_head work10
 '
 
 test_expect_success 'an octopus and a map of another format are refused' '

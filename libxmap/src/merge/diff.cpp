@@ -17,10 +17,10 @@ Result<NodeDiff> diff_states(const Repository& repo, const Oid& a, const Oid& b)
       ch.touched_live = true;
       ch.was_live = c.old_blob.has_value();
       ch.is_live = c.new_blob.has_value();
-    } else {
+    } else if (c.kind == EntryKind::tombstone) {
       ch.tomb_changed = true;
       ch.tomb_b = c.new_blob;
-    }
+    }  // superseded/, matches/ and memory/ say nothing more about the live map
   }
   NodeDiff out;
   for (auto& [id, ch] : changes) {

@@ -2,6 +2,8 @@
 
 #include "xmap/merge/diff.h"
 
+#include <algorithm>
+
 namespace xmap {
 
 Result<PatchResult> revert_patch(Repository& repo, const Oid& commit, const PatchOptions& options) {
@@ -16,8 +18,20 @@ Result<PatchResult> revert_patch(Repository& repo, const Oid& commit, const Patc
                  commit.short_hex(), d.deleted.size() + d.superseded.size());
   XMAP_ASSIGN(Oid head, repo.head());
   XMAP_ASSIGN(CommitInfo current, repo.read_commit(head));
+  // Nodes the commit recorded straight into superseded/ (a match line in the same patch) were
+  // never live, so the node-level diff does not name them; they are inserted all the same.
+  std::vector<Uuid> inserted = d.inserted;
+  std::vector<RawChange> raw;
+  XMAP_TRY(repo.diff_states(parent.tree, target.tree, raw));
+  for (const RawChange& c : raw) {
+    if (c.kind != EntryKind::superseded || c.old_blob || !c.new_blob) continue;
+    XMAP_ASSIGN(auto before, repo.entry(parent.tree, EntryKind::node, c.id));
+    if (!before) inserted.push_back(c.id);
+  }
+  std::sort(inserted.begin(), inserted.end());
+  inserted.erase(std::unique(inserted.begin(), inserted.end()), inserted.end());
   PatchInput patch;
-  for (const Uuid& id : d.inserted) {
+  for (const Uuid& id : inserted) {
     // Superseded since is still held (a lesser view of a place), so it goes too.
     XMAP_ASSIGN(auto live, repo.entry(current.tree, EntryKind::node, id));
     XMAP_ASSIGN(auto superseded, repo.entry(current.tree, EntryKind::superseded, id));

@@ -138,14 +138,14 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
 
   for (const auto& b : patch.tombstones) {
     const Tombstone& t = b.tombstone;
+    if (t.superseded)
+      return Error(Code::invalid, "{}node {}: supersessions are decided by merges (xmap merge --policy match), not recorded",
+                   at(b.line), t.id.to_string());
     XMAP_ASSIGN(Held h, lookup(t.id));
     if (h.node)
       return Error(Code::invalid, "{}node {} is live: delete it with {{\"delete\": ...}} instead", at(b.line),
                    t.id.to_string());
     if (h.tomb) return Error(Code::invalid, "{}node {} already has a tombstone", at(b.line), t.id.to_string());
-    if (t.superseded)
-      return Error(Code::invalid, "{}node {}: supersessions are decided by merges (xmap merge --policy match), not recorded",
-                   at(b.line), t.id.to_string());
     std::string blob = encode(t);
     summary.bytes += blob.size();
     summary.tombstones += 1;
@@ -158,9 +158,14 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
     const Node& n = ins.node;
     XMAP_ASSIGN(Held h, lookup(n.id));
     if (h.node) return Error(Code::invalid, "{}node {} already exists", at(ins.line), n.id.to_string());
-    if (h.tomb)
+    if (h.tomb) {
+      XMAP_ASSIGN(Tombstone t, repo.read_tombstone(*h.tomb));
+      if (t.superseded)
+        return Error(Code::invalid, "{}node {} already exists (superseded by {})", at(ins.line), n.id.to_string(),
+                     t.superseded->by.to_string());
       return Error(Code::invalid, "{}node {} was deleted and cannot be recorded again", at(ins.line),
                    n.id.to_string());
+    }
     // An edge may point at a node that is live after the patch, or one with a tombstone, which
     // the live map resolves (xmap-fsck(1)); never at an id the state does not know.
     for (const Edge& e : n.edges) {
