@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 test_description='xmap init: a bare repository with the canonical root commit, --fanout,
---agent, refusing existing repositories, and every command refusing what is not an xmap
-repository'
+--choice, --agent, refusing existing repositories, and every command refusing what is not
+an xmap repository'
 . "$(dirname "$0")/test-lib.sh"
 
 # The path of a node blob for fan-out F, computed independently of xmap:
@@ -57,7 +57,7 @@ test_expect_success 'the empty state holds exactly format and summary' '
 	100644 blob OID	summary
 	EOF
 	test_cmp expect actual &&
-	printf "xmap-format 1\nfanout 2\n" >expect &&
+	printf "xmap-format 1\nfanout 2\nchoice inliers\n" >expect &&
 	git -C repo cat-file blob HEAD:format >actual &&
 	test_cmp expect actual &&
 	printf "nodes 0\nedges 0\ntombstones 0\nbytes 0\n" >expect &&
@@ -136,7 +136,7 @@ test_expect_success 'init accepts a directory that exists and is not a repositor
 for f in 0 1 2 3; do
 	test_expect_success "--fanout $f is written in the format file" "
 		xmap init --fanout $f fan$f >/dev/null &&
-		printf 'xmap-format 1\nfanout $f\n' >expect &&
+		printf 'xmap-format 1\nfanout $f\nchoice inliers\n' >expect &&
 		git -C fan$f cat-file blob HEAD:format >actual &&
 		test_cmp expect actual &&
 		xmap -C fan$f fsck
@@ -182,6 +182,67 @@ test_expect_success '--fanout out of range is a usage error and creates nothing'
 	! test -e badm &&
 	test_must_fail --code=129 xmap init --fanout x badx 2>err &&
 	! test -e badx
+'
+
+test_expect_success '--choice C is written in the format file' '
+	make_nodes 1 >one.jsonl &&
+	for c in inliers appearance memory; do
+		xmap init --choice $c choice-$c >/dev/null &&
+		printf "xmap-format 1\nfanout 2\nchoice %s\n" $c >expect &&
+		git -C choice-$c cat-file blob HEAD:format >actual &&
+		test_cmp expect actual &&
+		xmap -C choice-$c record --nodes "$TRASH/one.jsonl" >/dev/null &&
+		xmap -C choice-$c fsck >/dev/null || return 1
+	done
+'
+
+test_expect_success 'the default choice is inliers' '
+	git -C choice-inliers rev-parse HEAD~1 >expect &&
+	git -C repo rev-parse HEAD >actual &&
+	test_cmp expect actual
+'
+
+test_expect_success '--choice and --fanout are written together' '
+	xmap init --fanout 0 --choice memory mem0 >/dev/null &&
+	printf "xmap-format 1\nfanout 0\nchoice memory\n" >expect &&
+	git -C mem0 cat-file blob HEAD:format >actual &&
+	test_cmp expect actual
+'
+
+test_expect_success 'the root commit depends on the choice policy' '
+	for c in inliers appearance memory; do
+		git -C choice-$c rev-parse HEAD~1 || return 1
+	done >roots &&
+	git -C mem0 rev-parse HEAD >>roots &&
+	git -C fan0 rev-parse HEAD~2 >>roots &&
+	sort -u roots >unique &&
+	test_line_count = 5 unique &&
+	xmap init --choice appearance appearance-again >/dev/null &&
+	test "$(git -C appearance-again rev-parse HEAD)" = "$(git -C choice-appearance rev-parse HEAD~1)"
+'
+
+test_expect_success 'a bogus --choice is a usage error naming the policies, and creates nothing' '
+	for c in bogus Inliers "" "inliers appearance"; do
+		test_must_fail --code=129 xmap init --choice "$c" badchoice >out 2>err &&
+		test_must_be_empty out &&
+		grep -e "^--choice: $c not in {inliers,appearance,memory}$" err &&
+		! test -e badchoice || return 1
+	done &&
+	test_must_fail --code=129 xmap init --choice 2>err &&
+	test -s err
+'
+
+test_expect_success 'a format file without the choice line is not an xmap repository' '
+	git init -q --bare two-line.git &&
+	format=$(printf "xmap-format 1\nfanout 2\n" | git -C two-line.git hash-object -w --stdin) &&
+	summary=$(git -C repo cat-file blob HEAD:summary | git -C two-line.git hash-object -w --stdin) &&
+	tree=$(printf "100644 blob %s\tformat\n100644 blob %s\tsummary\n" $format $summary | git -C two-line.git mktree) &&
+	commit=$(git_commit_tree two-line.git -m init $tree) &&
+	git -C two-line.git update-ref HEAD $commit &&
+	test_must_fail --code=128 xmap -C two-line.git stats >out 2>err &&
+	test_must_be_empty out &&
+	test_line_count = 1 err &&
+	grep "^fatal: not an xmap repository: .*malformed xmap format file" err
 '
 
 test_expect_success '--agent stores xmap.agent, which record uses' '

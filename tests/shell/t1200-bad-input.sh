@@ -4,6 +4,7 @@ and nothing is written; unknown revisions and non-repositories exit 128; usage e
 . "$(dirname "$0")/test-lib.sh"
 
 U1=$(uuid 1) U2=$(uuid 2) U3=$(uuid 3) U4=$(uuid 4) U5=$(uuid 5) U6=$(uuid 6) U9=$(uuid 99)
+U7=$(uuid 7) U8=$(uuid 8)
 
 # refused LINE PATTERN: recording bad.jsonl exits 1, prints nothing on stdout and exactly one
 # line on stderr, "error: BAD:LINE: ..." matching PATTERN, and changes nothing in repo.
@@ -54,9 +55,16 @@ test_expect_success 'trailing content after the object' '
 	refused 2 "trailing content"
 '
 
-test_expect_success 'a line with neither id, delete nor tombstone' '
+test_expect_success 'a line with none of id, delete, tombstone, visit or match' '
 	echo "{\"t\": 1}" >bad.jsonl &&
-	refused 1 "needs .id., .delete. or .tombstone."
+	refused 1 "needs .id., .delete., .tombstone., .visit. or .match.$"
+'
+
+test_expect_success 'a line with two of id, delete, tombstone, visit and match' '
+	echo "{\"id\": \"$U6\", \"match\": [\"$U1\", \"$U2\"]}" >bad.jsonl &&
+	refused 1 "has only one of .id., .delete., .tombstone., .visit. and .match." &&
+	echo "{\"visit\": \"$U1\", \"delete\": \"$U2\"}" >bad.jsonl &&
+	refused 1 "has only one of .id., .delete., .tombstone., .visit. and .match."
 '
 
 test_expect_success 'bad UUID in id' '
@@ -195,12 +203,12 @@ test_expect_success 're-inserting a deleted id' '
 
 test_expect_success 'deleting a node that does not exist' '
 	{ good 5 && echo "{\"delete\": \"$U9\"}"; } >bad.jsonl &&
-	refused 2 "no live node $U9 to delete"
+	refused 2 "no node $U9 to delete$"
 '
 
 test_expect_success 'deleting a node that is already deleted' '
 	echo "{\"delete\": \"$U4\"}" >bad.jsonl &&
-	refused 1 "no live node $U4 to delete (it is already deleted)"
+	refused 1 "no node $U4 to delete (it is already deleted)$"
 '
 
 test_expect_success 'a tombstone line for a live node' '
@@ -213,9 +221,130 @@ test_expect_success 'a tombstone line for an id that already has one' '
 	refused 1 "node $U4 already has a tombstone"
 '
 
-test_expect_success 'a supersession by a node the state does not know' '
+# Supersessions are derived from the localiser's matches (match lines, merges), never recorded.
+test_expect_success 'a supersession tombstone line is refused: supersessions are decided by merges' '
+	msg="node $U6: supersessions are decided by merges (xmap merge --policy match), not recorded$" &&
+	echo "{\"tombstone\": \"$U6\", \"superseded_by\": \"$U1\"}" >bad.jsonl &&
+	refused 1 "$msg" &&
+	{ good 5 && echo "{\"tombstone\": \"$U6\", \"superseded_by\": \"$U5\", \"translation\": [1, 0, 0], \"rotation\": [1, 0, 0, 0]}"; } >bad.jsonl &&
+	refused 2 "$msg" &&
 	echo "{\"tombstone\": \"$U6\", \"superseded_by\": \"$U9\"}" >bad.jsonl &&
-	refused 1 "superseded by $U9"
+	refused 1 "$msg" &&
+	echo "{\"tombstone\": \"$U1\", \"superseded_by\": \"$U2\"}" >bad.jsonl &&
+	refused 1 "node $U1: supersessions are decided by merges (xmap merge --policy match), not recorded$" &&
+	echo "{\"tombstone\": \"$U4\", \"superseded_by\": \"$U2\"}" >bad.jsonl &&
+	refused 1 "node $U4: supersessions are decided by merges (xmap merge --policy match), not recorded$"
+'
+
+test_expect_success 'superseded_edges is not a field any more' '
+	echo "{\"tombstone\": \"$U6\", \"superseded_edges\": [{\"to\": \"$U1\"}]}" >bad.jsonl &&
+	refused 1 "unknown field .superseded_edges."
+'
+
+test_expect_success 'a match line without score or inliers, or with them out of range' '
+	m="\"match\": [\"$U1\", \"$U2\"]" &&
+	echo "{$m, \"score\": 0.5}" >bad.jsonl &&
+	refused 1 "a match line needs .score. and .inliers." &&
+	echo "{$m, \"inliers\": 12}" >bad.jsonl &&
+	refused 1 "a match line needs .score. and .inliers." &&
+	for score in 1.5 -0.25 1.001; do
+		{ good 5 && echo "{$m, \"score\": $score, \"inliers\": 12}"; } >bad.jsonl &&
+		refused 2 "match: .score. must be in \[0, 1\]$" || return 1
+	done &&
+	echo "{$m, \"score\": 1e999, \"inliers\": 12}" >bad.jsonl &&
+	refused 1 ".score. must be a number" &&
+	echo "{$m, \"score\": \"0.5\", \"inliers\": 12}" >bad.jsonl &&
+	refused 1 ".score. must be a number" &&
+	for inliers in -1 1.5 4294967296 "\"7\""; do
+		echo "{$m, \"score\": 0.5, \"inliers\": $inliers}" >bad.jsonl &&
+		refused 1 ".inliers. must be an integer from 0 to 2^32-1" || return 1
+	done
+'
+
+test_expect_success 'a match line that does not name two other nodes' '
+	echo "{\"match\": [\"$U1\"], \"score\": 0.5, \"inliers\": 12}" >bad.jsonl &&
+	refused 1 ".match. must be an array of two node ids" &&
+	echo "{\"match\": [\"$U1\", \"$U2\", \"$U3\"], \"score\": 0.5, \"inliers\": 12}" >bad.jsonl &&
+	refused 1 ".match. must be an array of two node ids" &&
+	echo "{\"match\": \"$U1\", \"score\": 0.5, \"inliers\": 12}" >bad.jsonl &&
+	refused 1 ".match. must be an array of two node ids" &&
+	echo "{\"match\": [\"$U1\", \"nope\"], \"score\": 0.5, \"inliers\": 12}" >bad.jsonl &&
+	refused 1 "bad uuid .nope." &&
+	echo "{\"match\": [\"$U1\", \"$U1\"], \"score\": 0.5, \"inliers\": 12}" >bad.jsonl &&
+	refused 1 "a node cannot match itself"
+'
+
+test_expect_success 'a match line with node fields, or a bad pose' '
+	m="\"match\": [\"$U1\", \"$U2\"], \"score\": 0.5, \"inliers\": 12" &&
+	for extra in "\"t\": 1" "\"agent\": \"robot\"" "\"superseded_by\": \"$U2\"" "\"edges\": []"; do
+		echo "{$m, $extra}" >bad.jsonl &&
+		refused 1 "a match line has only .match., .score., .inliers., .translation. and .rotation." || return 1
+	done &&
+	echo "{$m, \"rotation\": [1, 1, 0, 0]}" >bad.jsonl &&
+	refused 1 "match: rotation is not a unit quaternion" &&
+	echo "{$m, \"translation\": [1, 0]}" >bad.jsonl &&
+	refused 1 "translation must have 3 numbers" &&
+	echo "{$m, \"translation\": [1e999, 0, 0]}" >bad.jsonl &&
+	refused 1 "translation must be a number"
+'
+
+test_expect_success 'a match with a node the state does not hold, or a deleted one' '
+	m="\"score\": 0.5, \"inliers\": 12" &&
+	{ good 5 && echo "{\"match\": [\"$U1\", \"$U9\"], $m}"; } >bad.jsonl &&
+	refused 2 "no node $U9 to match$" &&
+	echo "{\"match\": [\"$U4\", \"$U1\"], $m}" >bad.jsonl &&
+	refused 1 "no node $U4 to match (it is deleted)$"
+'
+
+# The deletion's tombstone is still in the write batch when the match or visit is checked.
+test_expect_success 'a match or visit of a node the same patch deletes' '
+	{ echo "{\"delete\": \"$U3\"}" && echo "{\"match\": [\"$U1\", \"$U3\"], \"score\": 0.5, \"inliers\": 12}"; } >bad.jsonl &&
+	refused 2 "no node $U3 to match (it is deleted)$" &&
+	{ echo "{\"visit\": \"$U3\"}" && echo "{\"delete\": \"$U3\"}"; } >bad.jsonl &&
+	refused 1 "no node $U3 to visit (it is deleted)$"
+'
+
+test_expect_success 'a visit line with a bad count, node fields or a bad agent' '
+	for count in 0 -1 1.5 1099511627777 "\"2\""; do
+		echo "{\"visit\": \"$U1\", \"count\": $count}" >bad.jsonl &&
+		refused 1 ".count. must be an integer from 1 to 2^40" || return 1
+	done &&
+	echo "{\"visit\": \"$U1\", \"t\": 1}" >bad.jsonl &&
+	refused 1 "a visit line has only .visit., .count. and .agent." &&
+	echo "{\"visit\": \"$U1\", \"agent\": \"two words\"}" >bad.jsonl &&
+	refused 1 "bad agent name .two words." &&
+	echo "{\"id\": \"$U6\", \"count\": 2}" >bad.jsonl &&
+	refused 1 ".count. belongs on a .visit. line" &&
+	echo "{\"id\": \"$U6\", \"inliers\": 2}" >bad.jsonl &&
+	refused 1 ".score. and .inliers. belong on a .match. line"
+'
+
+test_expect_success 'a visit of a node the state does not hold, or a deleted one' '
+	{ good 5 && echo "{\"visit\": \"$U9\", \"count\": 2}"; } >bad.jsonl &&
+	refused 2 "no node $U9 to visit$" &&
+	echo "{\"visit\": \"$U4\"}" >bad.jsonl &&
+	refused 1 "no node $U4 to visit (it is deleted)$"
+'
+
+test_expect_success 'setup: U7 superseded by U8 through a match line' '
+	cat >sup.jsonl <<-EOF &&
+	{"id":"$U7","quality":{"vo_inliers":10}}
+	{"id":"$U8","quality":{"vo_inliers":20}}
+	{"match":["$U7","$U8"],"score":0.5,"inliers":12}
+	EOF
+	xmap -C repo record --nodes "$TRASH/sup.jsonl" >/dev/null &&
+	xmap -C repo show "$U7" >show &&
+	grep "^status superseded$" show &&
+	grep "^superseded-by $U8 " show
+'
+
+test_expect_success 'a superseded node cannot be recorded again, nor given a tombstone line' '
+	{ good 5 && good 7; } >bad.jsonl &&
+	refused 2 "node $U7 already exists (superseded by $U8)$" &&
+	echo "{\"tombstone\": \"$U7\"}" >bad.jsonl &&
+	refused 1 "node $U7 already has a tombstone$" &&
+	echo "{\"tombstone\": \"$U7\", \"superseded_by\": \"$U8\"}" >bad.jsonl &&
+	refused 1 "node $U7: supersessions are decided by merges"
 '
 
 test_expect_success 'base64 with non-zero unused bits' '

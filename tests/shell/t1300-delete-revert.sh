@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-test_description='xmap delete makes tombstones; xmap revert deletes what a patch inserted
-(tombstones are permanent, so deletions cannot be reverted)'
+test_description='xmap delete makes tombstones (of live and of superseded nodes); xmap revert
+deletes what a patch inserted (tombstones are permanent, so deletions and supersessions cannot
+be reverted)'
 
 # The revert semantics tested here are those of commit f6d8875 ("revert deletes what a patch
 # inserted instead of restoring the old tree"). doc/commands.md and man/xmap-revert.1 still
@@ -8,7 +9,7 @@ test_description='xmap delete makes tombstones; xmap revert deletes what a patch
 . "$(dirname "$0")/test-lib.sh"
 
 U1=$(uuid 1) U2=$(uuid 2) U3=$(uuid 3) U4=$(uuid 4) U5=$(uuid 5)
-U10=$(uuid 10) U11=$(uuid 11)
+U6=$(uuid 6) U7=$(uuid 7) U10=$(uuid 10) U11=$(uuid 11)
 
 check_repo() { # REPO
 	git -C "$1" fsck --strict --no-progress &&
@@ -80,7 +81,7 @@ test_expect_success 'delete errors name the argument position' '
 	repo_snapshot repo before &&
 	test_must_fail --code=1 xmap -C repo delete "$U1" "$(uuid 99)" 2>err &&
 	test_line_count = 1 err &&
-	grep "^error: argument:2: no live node $(uuid 99) to delete$" err &&
+	grep "^error: argument:2: no node $(uuid 99) to delete$" err &&
 	test_repo_unchanged repo before
 '
 
@@ -89,7 +90,7 @@ test_expect_success 'revert of a delete is refused (exit 1): deleted nodes never
 	test_must_fail --code=1 xmap -C repo revert HEAD >out 2>err &&
 	test_must_be_empty out &&
 	test_line_count = 1 err &&
-	grep "^error: commit $(git -C repo rev-parse --short=12 HEAD) deleted 1 node(s); deleted nodes never come back" err &&
+	grep "^error: commit $(git -C repo rev-parse --short=12 HEAD) deleted or superseded 1 node(s); deleted nodes never come back" err &&
 	test_repo_unchanged repo before
 '
 
@@ -206,8 +207,7 @@ test_expect_success 'revert --json and -m' '
 	test_cmp expect actual
 '
 
-# BUG (see the report): doc/commands.md says the body "This reverts commit OID." is always
-# added; since f6d8875 it is left out when -m is given.
+# doc/commands.md: the body "This reverts commit OID." is added with -m too.
 test_expect_success 'revert -m still says which commit it reverts' '
 	git -C old log -1 --format=%b >body &&
 	grep "^This reverts commit $(git -C old rev-parse HEAD~1)\.$" body
@@ -249,7 +249,7 @@ test_expect_success 'revert is refused when nothing it inserted is still live' '
 	test_must_fail --code=1 xmap -C later revert HEAD~2 >out 2>err &&
 	test_must_be_empty out &&
 	test_line_count = 1 err &&
-	grep "^error: no node that commit .* inserted is still live; nothing to revert$" err &&
+	grep "^error: no node that commit $(git -C later rev-parse --short=12 HEAD~2) inserted is still in the map; nothing to revert$" err &&
 	test_repo_unchanged later before
 '
 
@@ -261,7 +261,7 @@ test_expect_success 'revert of a patch that inserted and deleted is refused' '
 	xmap -C mixed record --nodes "$TRASH/mixed.jsonl" >/dev/null &&
 	repo_snapshot mixed before &&
 	test_must_fail --code=1 xmap -C mixed revert HEAD 2>err &&
-	grep "deleted 1 node(s)" err &&
+	grep "deleted or superseded 1 node(s)" err &&
 	test_repo_unchanged mixed before
 '
 
@@ -269,14 +269,116 @@ test_expect_success 'a patch of tombstone lines only has nothing to revert' '
 	xmap init tomb >/dev/null &&
 	make_nodes 1 >one.jsonl &&
 	xmap -C tomb record --nodes "$TRASH/one.jsonl" >/dev/null &&
-	printf "{\"tombstone\":\"%s\"}\n{\"tombstone\":\"%s\",\"superseded_by\":\"%s\",\"translation\":[1,0,0]}\n" \
-		"$U4" "$U5" "$U1" >tombs.jsonl &&
+	printf "{\"tombstone\":\"%s\"}\n{\"tombstone\":\"%s\"}\n" "$U4" "$U5" >tombs.jsonl &&
 	xmap -C tomb record --nodes "$TRASH/tombs.jsonl" >/dev/null &&
 	repo_snapshot tomb before &&
 	test_must_fail --code=1 xmap -C tomb revert HEAD 2>err &&
 	test_line_count = 1 err &&
 	grep "nothing to revert" err &&
 	test_repo_unchanged tomb before
+'
+
+# Supersessions come from match lines: U6 (vo_inliers 10) and U7 (vo_inliers 20) show one
+# place, so U6 is superseded by U7, which ranks higher.
+sup_pair() { # REPO: records U6 then, in a second patch, U7 and the match
+	xmap init "$1" >/dev/null &&
+		echo "{\"id\":\"$U6\",\"quality\":{\"vo_inliers\":10}}" >"$TRASH/u6.jsonl" &&
+		xmap -C "$1" record --nodes "$TRASH/u6.jsonl" >/dev/null &&
+		cat >"$TRASH/u7.jsonl" <<-EOF &&
+		{"id":"$U7","quality":{"vo_inliers":20}}
+		{"match":["$U6","$U7"],"score":0.5,"inliers":12}
+		EOF
+		xmap -C "$1" record --nodes "$TRASH/u7.jsonl" >/dev/null &&
+		xmap -C "$1" show "$U6" >"$TRASH/show" &&
+		grep "^status superseded$" "$TRASH/show" &&
+		grep "^superseded-by $U7 " "$TRASH/show"
+}
+
+test_expect_success 'delete of a superseded node: a deletion replaces the supersession' '
+	sup_pair sup &&
+	echo "{\"id\":\"$U1\",\"edges\":[{\"to\":\"$U6\"}]}" >u1.jsonl &&
+	xmap -C sup record --nodes "$TRASH/u1.jsonl" >/dev/null &&
+	xmap -C sup fsck >fsck &&
+	echo "components 1" >expect &&
+	test_cmp expect fsck &&
+	xmap -C sup delete "$U6" >out 2>err &&
+	test_must_be_empty err &&
+	patch_line sup 0 1 >expect &&
+	test_cmp expect out &&
+	xmap -C sup show "$U6" >actual &&
+	printf "id %s\nstatus deleted\n" "$U6" >expect &&
+	test_cmp expect actual &&
+	xmap -C sup show "$U7" >show &&
+	grep "^status live$" show &&
+	! grep "^match " show &&
+	git -C sup ls-tree -r --name-only HEAD >paths &&
+	grep "^tombstones/../../$U6$" paths &&
+	! grep "^superseded/" paths &&
+	! grep "^matches/" paths &&
+	xmap -C sup stats >stats &&
+	grep "^nodes 2$" stats &&
+	grep "^tombstones 1$" stats &&
+	xmap -C sup fsck >fsck &&
+	echo "components 2" >expect &&
+	test_cmp expect fsck &&
+	check_repo sup
+'
+
+test_expect_success 'a deleted superseded node cannot be deleted again' '
+	repo_snapshot sup before &&
+	test_must_fail --code=1 xmap -C sup delete "$U6" 2>err &&
+	test_line_count = 1 err &&
+	grep "^error: argument:1: no node $U6 to delete (it is already deleted)$" err &&
+	test_repo_unchanged sup before
+'
+
+test_expect_success 'deleting the survivor brings the superseded node back' '
+	sup_pair revive &&
+	xmap -C revive delete "$U7" >out &&
+	patch_line revive 0 1 >expect &&
+	test_cmp expect out &&
+	xmap -C revive show "$U6" >show &&
+	grep "^status live$" show &&
+	! grep "^superseded-by " show &&
+	! grep "^match " show &&
+	xmap -C revive diff HEAD~1 HEAD >actual &&
+	printf "+ %s\n- %s\n" "$U6" "$U7" >expect &&
+	test_cmp expect actual &&
+	git -C revive ls-tree -r --name-only HEAD >paths &&
+	grep "^tombstones/" paths >tombs &&
+	test_line_count = 1 tombs &&
+	grep "/$U7$" tombs &&
+	! grep "^superseded/\|^matches/" paths &&
+	xmap -C revive stats >stats &&
+	grep "^nodes 1$" stats &&
+	grep "^tombstones 1$" stats &&
+	check_repo revive
+'
+
+test_expect_success 'revert deletes a node that was superseded since' '
+	sup_pair since &&
+	xmap -C since revert HEAD~1 >out &&
+	patch_line since 0 1 >expect &&
+	test_cmp expect out &&
+	xmap -C since show "$U6" >show &&
+	grep "^status deleted$" show &&
+	xmap -C since show "$U7" >show &&
+	grep "^status live$" show &&
+	! grep "^match " show &&
+	xmap -C since stats >stats &&
+	grep "^nodes 1$" stats &&
+	grep "^tombstones 1$" stats &&
+	check_repo since
+'
+
+test_expect_success 'revert of a patch whose match superseded a node is refused (exit 1)' '
+	sup_pair matched &&
+	repo_snapshot matched before &&
+	test_must_fail --code=1 xmap -C matched revert HEAD >out 2>err &&
+	test_must_be_empty out &&
+	test_line_count = 1 err &&
+	grep "^error: commit $(git -C matched rev-parse --short=12 HEAD) deleted or superseded 1 node(s); deleted nodes never come back" err &&
+	test_repo_unchanged matched before
 '
 
 test_expect_success 'reverting the root commit is refused (exit 1)' '

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 test_description='xmap log (default, --oneline, -n, --json), xmap show of a commit and of a
-node (live, deleted, superseded, --json), xmap state and xmap stats'
+node (live, deleted, superseded, with matches and path memory, --json), xmap state and xmap
+stats'
 . "$(dirname "$0")/test-lib.sh"
 
-U1=$(uuid 1) U2=$(uuid 2) U3=$(uuid 3) U7=$(uuid 7)
+U1=$(uuid 1) U2=$(uuid 2) U3=$(uuid 3) U4=$(uuid 4) U6=$(uuid 6) U7=$(uuid 7) U8=$(uuid 8)
 
 # The Date: line as git prints it for REV, to check xmap against git.
 git_date() { # REPO REV
@@ -265,24 +266,126 @@ test_expect_success 'show UUID of a deleted node, and --json' '
 	python3 -c "
 import json, sys
 j = json.load(open(\"out\"))
-assert j == {\"tombstone\": \"$U3\", \"status\": \"deleted\"}, j
+assert j == {\"id\": \"$U3\", \"status\": \"deleted\"}, j
 "
 '
 
-test_expect_success 'show UUID of a superseded node' '
-	printf "{\"tombstone\":\"%s\",\"superseded_by\":\"%s\",\"translation\":[1,2,3],\"rotation\":[1,0,0,0]}\n" \
-		"$U7" "$U2" >sup.jsonl &&
+# The pose of a match line is the greater id's pose in the smaller id's frame; a supersession
+# record holds the superseded node's pose in its survivor's frame. So the record is the inverse
+# of the match pose when the greater id survives, and the match pose itself when the smaller
+# does. inverse(R, t) = (R^-1, -R^-1 t); q=[0.5,0.5,0.5,0.5] turns x to y, y to z, z to x, so
+# for t=[1,2,3] the inverse is q=[0.5,-0.5,-0.5,-0.5], t=-[2,3,1].
+inverse_pose() { # JSON-POSE: prints the inverse, as JSON
+	python3 -c '
+import json, sys
+p = json.loads(sys.argv[1])
+w, x, y, z = p["rotation"]
+def mul(a, b):
+    return (a[0]*b[0] - a[1]*b[1] - a[2]*b[2] - a[3]*b[3], a[0]*b[1] + a[1]*b[0] + a[2]*b[3] - a[3]*b[2],
+            a[0]*b[2] - a[1]*b[3] + a[2]*b[0] + a[3]*b[1], a[0]*b[3] + a[1]*b[2] - a[2]*b[1] + a[3]*b[0])
+c = (w, -x, -y, -z)
+t = mul(mul(c, (0,) + tuple(p["translation"])), (w, x, y, z))[1:]
+print(json.dumps({"translation": [-v + 0.0 for v in t], "rotation": list(c)}))
+' "$1"
+}
+
+test_expect_success 'setup: U7 superseded by U8 and U6 by U4 through match lines, visits of U8' '
+	cat >sup.jsonl <<-EOF &&
+	{"id":"$U7","quality":{"vo_inliers":10}}
+	{"id":"$U8","quality":{"vo_inliers":20}}
+	{"id":"$U4","quality":{"vo_inliers":20}}
+	{"id":"$U6","quality":{"vo_inliers":10}}
+	{"match":["$U7","$U8"],"score":0.5,"inliers":12,"translation":[1,2,3],"rotation":[0.5,0.5,0.5,0.5]}
+	{"match":["$U4","$U6"],"score":0.25,"inliers":9,"translation":[0.5,-2,3],"rotation":[0,0,0,1]}
+	{"visit":"$U8","count":3}
+	{"visit":"$U8","count":2,"agent":"robot-2"}
+	EOF
 	xmap -C repo record --nodes "$TRASH/sup.jsonl" >/dev/null &&
+	xmap -C repo fsck >/dev/null
+'
+
+test_expect_success 'show UUID of a node superseded by a greater id: the inverse of the match pose' '
 	xmap -C repo show "$U7" >actual &&
 	cat >expect <<-EOF &&
 	id $U7
 	status superseded
-	superseded-by $U2 t=[1,2,3] q=[1,0,0,0]
+	superseded-by $U8 t=[-2,-3,-1] q=[0.5,-0.5,-0.5,-0.5]
+	agent robot-1
+	quality.vo_inliers 10
+	keypoints 0
+	landmarks 0
+	match $U8 score 0.5000 inliers 12
 	EOF
 	test_cmp expect actual &&
 	xmap -C repo show --json "$U7" >out &&
+	test_json_valid out &&
 	test "$(json_get out "j[\"status\"]")" = superseded &&
-	test "$(json_get out "j[\"superseded_by\"]")" = "$U2"
+	test "$(json_get out "j[\"superseded_by\"]")" = "$U8" &&
+	inverse_pose "{\"translation\":[1,2,3],\"rotation\":[0.5,0.5,0.5,0.5]}" >pose &&
+	python3 - pose out <<-\EOF &&
+	import json, sys
+	want = json.load(open(sys.argv[1]))
+	got = json.load(open(sys.argv[2]))["superseded_pose"]
+	for k in ("translation", "rotation"):
+	    assert len(got[k]) == len(want[k]), (got, want)
+	    assert all(abs(a - b) < 1e-12 for a, b in zip(got[k], want[k])), (got, want)
+	EOF
+	test "$(json_get out "j[\"matches\"]")" = "[{\"inliers\": 12, \"node\": \"$U8\", \"score\": 0.5}]"
+'
+
+test_expect_success 'show UUID of a node superseded by a smaller id: the match pose itself' '
+	xmap -C repo show "$U6" >actual &&
+	cat >expect <<-EOF &&
+	id $U6
+	status superseded
+	superseded-by $U4 t=[0.5,-2,3] q=[0,0,0,1]
+	agent robot-1
+	quality.vo_inliers 10
+	keypoints 0
+	landmarks 0
+	match $U4 score 0.2500 inliers 9
+	EOF
+	test_cmp expect actual &&
+	xmap -C repo show --json "$U6" >out &&
+	test "$(json_get out "j[\"superseded_by\"]")" = "$U4" &&
+	test "$(json_get out "j[\"superseded_pose\"]")" = "{\"rotation\": [0, 0, 0, 1], \"translation\": [0.5, -2, 3]}"
+'
+
+test_expect_success 'show UUID --json of a superseded node holds its content as export writes it' '
+	xmap -C repo show --json "$U7" >out &&
+	xmap -C repo export >export.jsonl &&
+	grep "\"id\":\"$U7\"" export.jsonl >line &&
+	python3 - out line <<-\EOF
+	import json, sys
+	show = json.load(open(sys.argv[1]))
+	line = json.load(open(sys.argv[2]))
+	for k in ("status", "superseded_by", "superseded_pose", "matches"):
+	    show.pop(k)
+	assert show == line, (show, line)
+	EOF
+'
+
+test_expect_success 'show UUID of a survivor lists its matches and its path memory per agent' '
+	xmap -C repo show "$U8" >actual &&
+	cat >expect <<-EOF &&
+	id $U8
+	status live
+	agent robot-1
+	quality.vo_inliers 20
+	keypoints 0
+	landmarks 0
+	match $U7 score 0.5000 inliers 12
+	memory robot-1 3
+	memory robot-2 2
+	EOF
+	test_cmp expect actual &&
+	xmap -C repo show --json "$U8" >out &&
+	test "$(json_get out "j[\"status\"]")" = live &&
+	test "$(json_get out "j[\"matches\"]")" = "[{\"inliers\": 12, \"node\": \"$U7\", \"score\": 0.5}]" &&
+	test "$(json_get out "j[\"memory\"]")" = "{\"robot-1\": 3, \"robot-2\": 2}" &&
+	xmap -C repo show "$U4" >show &&
+	grep "^match $U6 score 0.2500 inliers 9$" show &&
+	! grep "^memory " show
 '
 
 test_expect_success 'state prints the tree of a revision in full' '
@@ -296,15 +399,19 @@ test_expect_success 'state prints the tree of a revision in full' '
 	test_cmp expect actual
 '
 
+# nodes: U2, U5, U4, U8 (U3 has an edge but is deleted); tombstones: U1, U3 deleted, U6, U7
+# superseded; bytes: node and tombstone blobs only, not superseded content, matches or memory.
 test_expect_success 'stats prints the counts of the summary' '
 	git -C repo ls-tree -r -l HEAD nodes tombstones >blobs &&
 	bytes=$(awk "{ s += \$4 } END { print s }" blobs) &&
+	git -C repo ls-tree -r -l HEAD superseded matches memory >others &&
+	test_line_count = 7 others &&
 	xmap -C repo stats >actual &&
 	cat >expect <<-EOF &&
 	state $(git -C repo rev-parse HEAD^{tree})
-	nodes 2
+	nodes 4
 	edges 1
-	tombstones 3
+	tombstones 4
 	bytes $bytes
 	EOF
 	test_cmp expect actual

@@ -113,15 +113,28 @@ test_expect_success 'diff agrees with git about which node blobs changed' '
 	test_cmp git-removed xmap-removed
 '
 
+# B and S are matched (one place); S ranks higher (vo_inliers 20 against none), so on the side
+# branch B is superseded by S. B's content is the same blob as on main.
 test_expect_success 'setup: a side branch where a node is superseded' '
 	git -C repo update-ref refs/heads/side $ROOT &&
 	git -C repo symbolic-ref HEAD refs/heads/side &&
-	{ node $S && node $D &&
-	  echo "{\"tombstone\":\"$B\",\"superseded_by\":\"$S\",\"translation\":[1,0,0]}" &&
+	{ echo "{\"id\":\"$S\",\"t\":1,\"quality\":{\"vo_inliers\":20}}" && node $D && node $B &&
+	  echo "{\"match\":[\"$B\",\"$S\"],\"score\":0.5,\"inliers\":12,\"translation\":[1,0,0]}" &&
 	  echo "{\"tombstone\":\"$E\"}"; } >side.jsonl &&
 	xmap -C repo record --nodes "$TRASH/side.jsonl" >/dev/null &&
 	git -C repo symbolic-ref HEAD refs/heads/main &&
-	test "$(git -C repo rev-parse HEAD)" = $P2
+	test "$(git -C repo rev-parse HEAD)" = $P2 &&
+	xmap -C repo fsck side >/dev/null &&
+	bpath=$(git -C repo ls-tree -r --name-only main nodes | grep "/$B$") &&
+	test "$(git -C repo rev-parse side:superseded/${bpath#nodes/})" = "$(git -C repo rev-parse main:$bpath)" &&
+	git -C repo ls-tree -r --name-only side nodes >live &&
+	! grep "/$B$" live
+'
+
+test_expect_success 'a node superseded by the patch that recorded it is not inserted' '
+	xmap -C repo diff $ROOT side >actual &&
+	printf "+ %s\n" $D $S >expect &&
+	test_cmp expect actual
 '
 
 test_expect_success 'diff names a node superseded in REV2 with its survivor' '
@@ -165,6 +178,23 @@ test_expect_success 'show of a commit uses the same diff against its first paren
 	sed -n "/^[-+~] /p" out >actual &&
 	xmap -C repo diff main~1 main >expect &&
 	test_cmp expect actual
+'
+
+test_expect_success 'show of a commit that supersedes a live node names it with its survivor' '
+	git -C repo update-ref refs/heads/side2 $P2 &&
+	git -C repo symbolic-ref HEAD refs/heads/side2 &&
+	{ echo "{\"id\":\"$S\",\"t\":1,\"quality\":{\"vo_inliers\":20}}" &&
+	  echo "{\"match\":[\"$B\",\"$S\"],\"score\":0.5,\"inliers\":12}"; } >side2.jsonl &&
+	xmap -C repo record --nodes "$TRASH/side2.jsonl" >/dev/null &&
+	git -C repo symbolic-ref HEAD refs/heads/main &&
+	printf "+ %s\n~ %s %s\n" $S $B $S >expect &&
+	xmap -C repo diff side2~1 side2 >actual &&
+	test_cmp expect actual &&
+	xmap -C repo show side2 >out &&
+	sed -n "/^[-+~] /p" out >actual &&
+	test_cmp expect actual &&
+	xmap -C repo show --json side2 >out &&
+	test "$(json_get out "j[\"diff\"][\"superseded\"]")" = "[{\"by\": \"$S\", \"node\": \"$B\"}]"
 '
 
 test_done

@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 test_description='xmap fsck: clean on good repositories (components N), and each kind of
-corrupt state, built with plain git plumbing, gives exit 1 and its problem id'
+corrupt state, built with plain git plumbing, gives exit 1 and its problem id (including the
+Γ_M entries: superseded content, matches, path memory, and the survivor rule)'
 . "$(dirname "$0")/test-lib.sh"
 
 U1=$(uuid 1) U2=$(uuid 2) U3=$(uuid 3) U9=$(uuid 9)
-U20=$(uuid 20) U21=$(uuid 21)
+U20=$(uuid 20) U21=$(uuid 21) U22=$(uuid 22) U23=$(uuid 23)
 
 # build_tree REPO LIST: writes with git mktree the nested trees described by LIST, lines of
 # "MODE OID PATH", and prints the oid of the root tree.
@@ -56,7 +57,8 @@ fsck_finds() {
 		grep "\"$1 $2\"" ids
 }
 
-# blob_path REPO REV UUID KIND: where REV keeps UUID under nodes/ or tombstones/
+# blob_path REPO REV UUID KIND: where REV keeps UUID under KIND (nodes, tombstones, superseded,
+# matches or memory)
 blob_path() {
 	git -C "$1" ls-tree -r --name-only "$2" "$4" >"$TRASH/paths.out" &&
 		grep "/$3\$" "$TRASH/paths.out"
@@ -133,10 +135,35 @@ test_expect_success 'a map with tombstones and edges into deleted nodes is clean
 	test_cmp expect out
 '
 
+# U20 and U21 show one place and U20 ranks higher, so U21 is superseded by U20.
 test_expect_success 'an edge into a superseded node joins the survivor' '
-	printf "{\"id\":\"%s\"}\n{\"tombstone\":\"%s\",\"superseded_by\":\"%s\"}\n{\"id\":\"%s\",\"edges\":[{\"to\":\"%s\"}]}\n" \
-		"$U20" "$U21" "$U20" "$U9" "$U21" >sup.jsonl &&
+	cat >sup.jsonl <<-EOF &&
+	{"id":"$U20","quality":{"vo_inliers":20}}
+	{"id":"$U21","quality":{"vo_inliers":10}}
+	{"id":"$U9","edges":[{"to":"$U21"}]}
+	{"match":["$U20","$U21"],"score":0.5,"inliers":12}
+	EOF
 	xmap -C tomb record --nodes "$TRASH/sup.jsonl" >/dev/null &&
+	xmap -C tomb show "$U21" >show &&
+	grep "^superseded-by $U20 " show &&
+	xmap -C tomb fsck >out &&
+	echo "components 3" >expect &&
+	test_cmp expect out
+'
+
+test_expect_success 'the edges of a superseded node join its survivor' '
+	echo "{\"id\":\"$U22\",\"quality\":{\"vo_inliers\":20}}" >u22.jsonl &&
+	xmap -C tomb record --nodes "$TRASH/u22.jsonl" >/dev/null &&
+	xmap -C tomb fsck >out &&
+	echo "components 4" >expect &&
+	test_cmp expect out &&
+	cat >u23.jsonl <<-EOF &&
+	{"id":"$U23","quality":{"vo_inliers":10},"edges":[{"to":"$U1"}]}
+	{"match":["$U22","$U23"],"score":0.5,"inliers":12}
+	EOF
+	xmap -C tomb record --nodes "$TRASH/u23.jsonl" >/dev/null &&
+	xmap -C tomb show "$U23" >show &&
+	grep "^superseded-by $U22 " show &&
 	xmap -C tomb fsck >out &&
 	echo "components 3" >expect &&
 	test_cmp expect out
@@ -256,20 +283,44 @@ test_expect_success 'a node blob with mode 100755 in a subtree: bad-mode' '
 	grep "^bad-mode $P1: mode 100755, want 100644$" out
 '
 
-test_expect_success 'a format file of another fan-out: bad-format' '
-	format=$(printf "xmap-format 1\nfanout 3\n" | git -C repo hash-object -w --stdin) &&
-	sed "s|^\(100644\) [0-9a-f]* format\$|\1 $format format|" base.list >list &&
-	bad_state list &&
-	fsck_finds bad-format format
+test_expect_success 'a format file of another fan-out or choice policy: bad-format' '
+	for f in "fanout 3\nchoice inliers" "fanout 2\nchoice memory" "fanout 2\nchoice appearance"; do
+		format=$(printf "xmap-format 1\n$f\n" | git -C repo hash-object -w --stdin) &&
+		sed "s|^\(100644\) [0-9a-f]* format\$|\1 $format format|" base.list >list &&
+		bad_state list &&
+		fsck_finds bad-format format &&
+		grep "^bad-format format: differs from the repository.s format$" out || return 1
+	done
 '
 
+test_expect_success 'a format file without the choice line: bad-format' '
+	format=$(printf "xmap-format 1\nfanout 2\n" | git -C repo hash-object -w --stdin) &&
+	sed "s|^\(100644\) [0-9a-f]* format\$|\1 $format format|" base.list >list &&
+	bad_state list &&
+	fsck_finds bad-format format &&
+	grep "^bad-format format: malformed xmap format file$" out
+'
+
+# matched_pair REPO V20 V21: a new repository where U20 (vo_inliers V20) and U21 (V21) match
+matched_pair() {
+	xmap init "$1" >/dev/null &&
+		cat >"$TRASH/pair.jsonl" <<-EOF &&
+		{"id":"$U20","quality":{"vo_inliers":$2}}
+		{"id":"$U21","quality":{"vo_inliers":$3}}
+		{"match":["$U20","$U21"],"score":0.5,"inliers":12}
+		EOF
+		xmap -C "$1" record --nodes "$TRASH/pair.jsonl" >/dev/null
+}
+
+# Record cannot write a cycle (supersessions follow the γ order): take U20's record from a
+# repository where U21 ranks higher and U21's from one where U20 does.
 test_expect_success 'a supersession cycle: supersession-cycle' '
-	xmap init cyc1 >/dev/null &&
-	xmap init cyc2 >/dev/null &&
-	printf "{\"tombstone\":\"%s\",\"superseded_by\":\"%s\"}\n{\"tombstone\":\"%s\"}\n" "$U20" "$U21" "$U21" >c1.jsonl &&
-	printf "{\"tombstone\":\"%s\",\"superseded_by\":\"%s\"}\n{\"tombstone\":\"%s\"}\n" "$U21" "$U20" "$U20" >c2.jsonl &&
-	xmap -C cyc1 record --nodes "$TRASH/c1.jsonl" >/dev/null &&
-	xmap -C cyc2 record --nodes "$TRASH/c2.jsonl" >/dev/null &&
+	matched_pair cyc1 1 2 &&
+	matched_pair cyc2 2 1 &&
+	xmap -C cyc1 show "$U20" >show &&
+	grep "^superseded-by $U21 " show &&
+	xmap -C cyc2 show "$U21" >show &&
+	grep "^superseded-by $U20 " show &&
 	p20=$(blob_path cyc1 HEAD $U20 tombstones) &&
 	p21=$(blob_path cyc2 HEAD $U21 tombstones) &&
 	t20=$(copy_blob cyc1 HEAD:$p20 repo) &&
@@ -278,6 +329,209 @@ test_expect_success 'a supersession cycle: supersession-cycle' '
 	bad_state list &&
 	fsck_finds supersession-cycle "$p20" &&
 	grep "^supersession-cycle $p21: " out
+'
+
+# import_list FROM REV: the state of FROM at REV as "MODE OID PATH" lines, its blobs copied
+# into repo.
+import_list() {
+	state_list "$1" "$2" >"$TRASH/import.ls" &&
+		while read -r mode oid path; do
+			copy_blob "$1" "$oid" repo >/dev/null || return 1
+		done <"$TRASH/import.ls" &&
+		cat "$TRASH/import.ls"
+}
+
+# swap LIST PATH OID: LIST with the blob at PATH replaced by OID
+swap() {
+	sed "s|^\([0-9]*\) [0-9a-f]* $2\$|\1 $3 $2|" "$1"
+}
+
+# A real Γ_M state: U1 (vo_inliers 10) superseded by U2 (vo_inliers 20), their matches, and U9
+# with path memory. fsck checks that the state is what the rule derives from it.
+test_expect_success 'setup: a repository with matches, a supersession and path memory' '
+	xmap init gm >/dev/null &&
+	cat >gm.jsonl <<-EOF &&
+	{"id":"$U1","quality":{"vo_inliers":10}}
+	{"id":"$U2","quality":{"vo_inliers":20}}
+	{"id":"$U9"}
+	{"match":["$U1","$U2"],"score":0.5,"inliers":12}
+	{"visit":"$U9","count":3}
+	EOF
+	xmap -C gm record --nodes "$TRASH/gm.jsonl" >/dev/null &&
+	xmap -C gm fsck >out &&
+	echo "components 2" >expect &&
+	test_cmp expect out &&
+	M1=$(blob_path gm HEAD $U1 matches) &&
+	M2=$(blob_path gm HEAD $U2 matches) &&
+	T1=$(blob_path gm HEAD $U1 tombstones) &&
+	S1=$(blob_path gm HEAD $U1 superseded) &&
+	N2=$(blob_path gm HEAD $U2 nodes) &&
+	Y9=$(blob_path gm HEAD $U9 memory) &&
+	import_list gm HEAD >gm.list &&
+	test_line_count = 9 gm.list &&
+	bad_state gm.list &&
+	xmap -C repo fsck bad >out &&
+	test_cmp expect out
+'
+
+test_expect_success 'superseded content without a supersession record: bad-superseded' '
+	p9=$(blob_path donor HEAD $U9 nodes) &&
+	n9=$(copy_blob donor HEAD:$p9 repo) &&
+	{ cat base.list && echo "100644 $n9 superseded/${p9#nodes/}"; } >list &&
+	bad_state list &&
+	fsck_finds bad-superseded "superseded/${p9#nodes/}" &&
+	cat >expect <<-EOF &&
+	bad-superseded superseded/${p9#nodes/}: superseded content without a supersession record
+	components 2
+	EOF
+	test_cmp expect out
+'
+
+test_expect_success 'superseded content under a deletion tombstone: bad-superseded' '
+	deletion=$(copy_blob donor HEAD:$(blob_path donor HEAD $U1 tombstones) repo) &&
+	swap gm.list "$T1" $deletion >list &&
+	bad_state list &&
+	fsck_finds bad-superseded "$S1"
+'
+
+test_expect_success 'a supersession record without the superseded content: bad-tombstone' '
+	grep -v " $S1\$" gm.list >list &&
+	bad_state list &&
+	fsck_finds bad-tombstone "$T1" &&
+	grep "^bad-tombstone $T1: superseded, but superseded/ does not hold the node.s content$" out
+'
+
+test_expect_success 'a supersession by a node the state does not hold: bad-tombstone' '
+	grep -v " $N2\$" gm.list >list &&
+	bad_state list &&
+	fsck_finds bad-tombstone "$T1" &&
+	grep "^bad-tombstone $T1: superseded by $U2, which this state does not hold$" out
+'
+
+test_expect_success 'a match list that does not decode: bad-matches' '
+	garbage=$(echo "not a match list" | git -C repo hash-object -w --stdin) &&
+	{ cat base.list && echo "100644 $garbage ${M1}"; } >list &&
+	bad_state list &&
+	fsck_finds bad-matches "$M1"
+'
+
+test_expect_success 'matches of and with a node whose content the state does not hold: bad-matches' '
+	grep -v " $S1\$" gm.list | grep -v " $T1\$" >list &&
+	bad_state list &&
+	fsck_finds bad-matches "$M1" &&
+	grep "^bad-matches $M1: matches of a node whose content the state does not hold$" out &&
+	grep "^bad-matches $M2: match with $U1, whose content the state does not hold$" out
+'
+
+test_expect_success 'a match that only one of its nodes lists: asymmetric-match' '
+	m2=$(git -C gm rev-parse HEAD:$M2) &&
+	{ cat base.list && echo "100644 $m2 $M2"; } >list &&
+	bad_state list &&
+	fsck_finds asymmetric-match "$M2" &&
+	cat >expect <<-EOF &&
+	asymmetric-match $M2: $U1 does not list this node
+	components 2
+	EOF
+	test_cmp expect out
+'
+
+test_expect_success 'path memory of a node whose content the state does not hold: bad-memory' '
+	y9=$(git -C gm rev-parse HEAD:$Y9) &&
+	{ cat base.list && echo "100644 $y9 $Y9"; } >list &&
+	bad_state list &&
+	fsck_finds bad-memory "$Y9" &&
+	cat >expect <<-EOF &&
+	bad-memory $Y9: path memory of a node whose content the state does not hold
+	components 2
+	EOF
+	test_cmp expect out
+'
+
+test_expect_success 'path memory that does not decode: bad-memory' '
+	garbage=$(echo "not path memory" | git -C repo hash-object -w --stdin) &&
+	swap gm.list "$Y9" $garbage >list &&
+	bad_state list &&
+	fsck_finds bad-memory "$Y9"
+'
+
+# negate_w FILE: flips the sign of the one 1.0 (the w of an identity rotation) in the blob FILE,
+# which leaves the rotation (-1, 0, 0, 0): a unit quaternion, but not of the canonical sign.
+negate_w() {
+	python3 -c '
+import sys
+b = open(sys.argv[1], "rb").read()
+one = bytes.fromhex("000000000000f03f")
+assert b.count(one) == 1, b.count(one)
+open(sys.argv[1], "wb").write(b.replace(one, bytes.fromhex("000000000000f0bf")))
+' "$1"
+}
+
+test_expect_success 'a supersession record or a match with a non-canonical rotation: bad-pose' '
+	git -C gm cat-file blob HEAD:$T1 >tomb.bin &&
+	negate_w tomb.bin &&
+	blob=$(git -C repo hash-object -w "$TRASH/tomb.bin") &&
+	swap gm.list "$T1" $blob >list &&
+	bad_state list &&
+	fsck_finds bad-pose "$T1" &&
+	grep "^bad-pose $T1: bad pose: rotation sign is not canonical" out &&
+	git -C gm cat-file blob HEAD:$M2 >match.bin &&
+	negate_w match.bin &&
+	blob=$(git -C repo hash-object -w "$TRASH/match.bin") &&
+	swap gm.list "$M2" $blob >list &&
+	bad_state list &&
+	fsck_finds bad-pose "$M2"
+'
+
+# In base.list U1 and U2 have no vo_inliers: equal values, so the greater UUID (U2) ranks higher.
+test_expect_success 'a live node matched with one that ranks higher: wrong-survivor' '
+	m1=$(git -C gm rev-parse HEAD:$M1) &&
+	m2=$(git -C gm rev-parse HEAD:$M2) &&
+	{ cat base.list && echo "100644 $m1 $M1" && echo "100644 $m2 $M2"; } >list &&
+	bad_state list &&
+	fsck_finds wrong-survivor "$P1" &&
+	cat >expect <<-EOF &&
+	wrong-survivor $P1: live, but it matches $U2, which γ ranks higher
+	components 2
+	EOF
+	test_cmp expect out
+'
+
+test_expect_success 'a superseded node that ranks higher than its survivor: wrong-survivor' '
+	xmap init gm5 >/dev/null &&
+	echo "{\"id\":\"$U2\",\"quality\":{\"vo_inliers\":5}}" >gm5.jsonl &&
+	xmap -C gm5 record --nodes "$TRASH/gm5.jsonl" >/dev/null &&
+	n2=$(copy_blob gm5 HEAD:$N2 repo) &&
+	swap gm.list "$N2" $n2 >list &&
+	bad_state list &&
+	fsck_finds wrong-survivor "$T1" &&
+	grep "^wrong-survivor $T1: superseded, but no node it matches ranks higher$" out &&
+	grep "^wrong-survivor $N2: live, but it matches $U1, which γ ranks higher$" out &&
+	test_line_count = 3 out
+'
+
+test_expect_success 'a supersession that does not name the highest-ranked match: wrong-survivor' '
+	xmap init gm3 >/dev/null &&
+	cat >gm3.jsonl <<-EOF &&
+	{"id":"$U1","quality":{"vo_inliers":10}}
+	{"id":"$U2","quality":{"vo_inliers":20}}
+	{"id":"$U3","quality":{"vo_inliers":30}}
+	{"match":["$U1","$U2"],"score":0.5,"inliers":12}
+	{"match":["$U1","$U3"],"score":0.5,"inliers":12}
+	EOF
+	xmap -C gm3 record --nodes "$TRASH/gm3.jsonl" >/dev/null &&
+	xmap -C gm3 show "$U1" >show &&
+	grep "^superseded-by $U3 " show &&
+	xmap -C gm3 fsck >/dev/null &&
+	import_list gm3 HEAD >gm3.list &&
+	t1=$(git -C gm rev-parse HEAD:$T1) &&
+	swap gm3.list "$T1" $t1 >list &&
+	bad_state list &&
+	fsck_finds wrong-survivor "$T1" &&
+	cat >expect <<-EOF &&
+	wrong-survivor $T1: superseded by $U2, but γ ranks $U3 highest
+	components 2
+	EOF
+	test_cmp expect out
 '
 
 test_expect_success 'fsck without REV checks HEAD' '

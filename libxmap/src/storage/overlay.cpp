@@ -67,6 +67,11 @@ Status StateOverlay::assume(EntryKind kind, const Uuid& id, std::optional<Oid> b
     // passed in counts it already, so take it back out.
     XMAP_TRY(account(kind, *blob, +1, data));
     XMAP_TRY(account(kind, *blob, -1, data));
+    if (kind == EntryKind::tombstone) {
+      auto t = decode_tombstone(std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size()));
+      if (!t.ok()) return t.status();
+      tombstones_.emplace(*blob, std::move(*t));
+    }
   }
   edits_[Key{kind, id}] = blob;
   return Status::Ok();

@@ -103,6 +103,15 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
   std::vector<StateEdit> edits;
   edits.reserve(patch.inserts.size() + patch.deletes.size() + patch.tombstones.size());
   auto batch = repo.begin_write();
+  // Blobs still in the batch that the derivation below may read (node content that match
+  // lines may move, tombstones that say a node is deleted).
+  const bool reads_back = !patch.matches.empty() || !patch.visits.empty();
+  std::map<Oid, std::string> new_blobs;
+  auto add_blob = [&](std::string data) {
+    Oid id = batch->add_blob(data);
+    if (reads_back) new_blobs.emplace(id, std::move(data));
+    return id;
+  };
 
   // A live node or a superseded one (a lesser view of a place) can be deleted; the deletion
   // tombstone replaces a supersession record.
@@ -124,7 +133,7 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
     std::string blob = encode(Tombstone{del.id, std::nullopt});
     summary.bytes += blob.size();
     summary.tombstones += 1;
-    edits.push_back({EntryKind::tombstone, del.id, batch->add_blob(blob)});
+    edits.push_back({EntryKind::tombstone, del.id, add_blob(std::move(blob))});
   }
 
   // A target is live after the patch when the patch inserts it, or the base holds it live and
@@ -149,11 +158,10 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
     std::string blob = encode(t);
     summary.bytes += blob.size();
     summary.tombstones += 1;
-    edits.push_back({EntryKind::tombstone, t.id, batch->add_blob(blob)});
+    edits.push_back({EntryKind::tombstone, t.id, add_blob(std::move(blob))});
   }
 
   std::string buffer;
-  std::map<Oid, std::string> new_blobs;  // node blobs still in the batch
   for (const auto& ins : patch.inserts) {
     const Node& n = ins.node;
     XMAP_ASSIGN(Held h, lookup(n.id));
@@ -188,7 +196,7 @@ Result<PatchResult> record_patch(Repository& repo, const PatchInput& patch, std:
     summary.edges += n.edges.size();
     summary.bytes += buffer.size();
     Oid blob = batch->add_blob(buffer);
-    if (!patch.matches.empty()) new_blobs.emplace(blob, buffer);  // match lines may move it
+    if (reads_back) new_blobs.emplace(blob, buffer);
     edits.push_back({EntryKind::node, n.id, blob});
   }
 
