@@ -51,8 +51,32 @@ class Fleet {
     MergeOptions o;
     o.policy = policy;
     o.commit.agent = "robot" + std::to_string(into);
+    if (policy == MergePolicy::union_) expect_tree_merge_agrees(into, theirs, o);
     return merge_into_head(on(into), theirs, o);
   }
+  // Γ∪'s structural fast path (both sides only added nodes) must give the general merge's
+  // tree and counts, whenever it applies.
+  void expect_tree_merge_agrees(size_t into, const Oid& theirs, MergeOptions o) {
+    Repository& repo = on(into);
+    Oid ours = *repo.head();
+    auto base = repo.merge_base(ours, theirs);
+    ASSERT_TRUE(base.ok());
+    if (!*base || **base == ours || **base == theirs) return;
+    Oid b = repo.read_commit(**base)->tree, x = repo.read_commit(ours)->tree, y = repo.read_commit(theirs)->tree;
+    auto fast_batch = repo.begin_write();
+    auto fast = merge_states(repo, *fast_batch, b, x, y, o);
+    o.tree_merge = false;
+    auto slow_batch = repo.begin_write();
+    auto slow = merge_states(repo, *slow_batch, b, x, y, o);
+    ASSERT_TRUE(fast.ok() && slow.ok());
+    EXPECT_EQ(fast->tree, slow->tree);
+    EXPECT_EQ(fast->stats.inserted, slow->stats.inserted);
+    EXPECT_EQ(fast->stats.deleted, slow->stats.deleted);
+    EXPECT_FALSE(slow->tree_merge);
+    tree_merges += fast->tree_merge;
+    general_merges += !fast->tree_merge;
+  }
+  size_t tree_merges = 0, general_merges = 0;
   // Copies robot `from`'s branch to robot `to`.
   void clone(size_t to, size_t from) { EXPECT_TRUE(on(to).update_ref_for_test(branch(to), *on(from).head()).ok()); }
 
@@ -128,6 +152,7 @@ TEST(Merge, ConvergesUnderRandomSchedules) {
   const char* env = std::getenv("XMAP_PROPERTY_SCHEDULES");
   const int schedules = env ? std::atoi(env) : 1000;
   testing::TempDir d;
+  size_t tree_merges = 0, general_merges = 0;
   for (int s = 0; s < schedules; ++s) {
     uint64_t seed = 1000 + uint64_t(s);
     SCOPED_TRACE("seed " + std::to_string(seed));
@@ -184,8 +209,14 @@ TEST(Merge, ConvergesUnderRandomSchedules) {
     auto report = fsck_state(fleet.on(0), fleet.state(0));
     ASSERT_TRUE(report.ok());
     for (const auto& pr : report->problems) ADD_FAILURE() << pr.id << " " << pr.object << ": " << pr.message;
+    tree_merges += fleet.tree_merges;
+    general_merges += fleet.general_merges;
     if (::testing::Test::HasFailure()) break;
   }
+  // Both paths ran, and agreed every time (expect_tree_merge_agrees).
+  EXPECT_GT(tree_merges, 0u);
+  EXPECT_GT(general_merges, 0u);
+  std::printf("Γ∪ merges: %zu structural, %zu general\n", tree_merges, general_merges);
 }
 
 // ---- Γ_M ----

@@ -98,6 +98,25 @@ Result<MergeOutcome> merge_states(Repository& repo, WriteBatch& batch, const Oid
     out.tree = ours;
     return out;
   }
+  // Γ∪ of two sides that only added nodes: nothing to join but the nodes, no deletion to
+  // apply and no match to re-derive, so git's structural tree merge gives the same tree.
+  if (options.policy == MergePolicy::union_ && options.tree_merge) {
+    XMAP_ASSIGN(Summary sb, repo.summary(base));
+    XMAP_ASSIGN(Summary so, repo.summary(ours));
+    XMAP_ASSIGN(Summary st, repo.summary(theirs));
+    if (st.tombstones == sb.tombstones && so.tombstones == sb.tombstones && st.nodes >= sb.nodes &&
+        st.edges >= sb.edges && st.bytes >= sb.bytes) {
+      Summary merged{so.nodes + (st.nodes - sb.nodes), so.edges + (st.edges - sb.edges), so.tombstones,
+                     so.bytes + (st.bytes - sb.bytes)};
+      XMAP_ASSIGN(std::optional<Oid> tree, batch.add_only_merge(base, ours, theirs, merged));
+      if (tree) {
+        out.tree = *tree;
+        out.tree_merge = true;
+        out.stats.inserted = st.nodes - sb.nodes;
+        return out;
+      }
+    }
+  }
   // Γ_M needs what we hold that the base does not (V); Γ∪ only what theirs changed, and looks
   // up the rest, which is cheaper than walking our side's changes (bench_merge).
   const bool need_ours = options.policy == MergePolicy::match;

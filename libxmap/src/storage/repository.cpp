@@ -56,6 +56,11 @@ class PackBatch final : public WriteBatch {
     return edit_state_tree(repo_, pack_, format_, base, edits, summary);
   }
 
+  Result<std::optional<Oid>> add_only_merge(const Oid& base, const Oid& ours, const Oid& theirs,
+                                             const Summary& summary) override {
+    return add_only_merge_tree(repo_, pack_, format_, base, ours, theirs, summary);
+  }
+
   Oid add_commit(const Oid& tree, std::span<const Oid> parents, const Signature& author,
                  const Signature& committer, std::string_view message) override {
     return pack_.add(ObjectType::commit, commit_object(tree, parents, author, committer, message));

@@ -154,6 +154,95 @@ Result<Oid> edit_state_tree(git_repository* repo, PackWriter& pack, const Format
   return *tree;  // never empty: it holds at least format and summary
 }
 
+namespace {
+
+// Three-way merge of one nodes/ subtree (`depth` fan-out levels above the leaves). Sets
+// `declined` where both sides changed one entry. New trees go to `trees`, to be written only
+// when nothing was declined.
+Result<std::optional<Oid>> merge3(git_repository* repo, std::vector<std::pair<Oid, std::string>>& trees, int depth,
+                                  const std::optional<Oid>& b, const std::optional<Oid>& o, const std::optional<Oid>& t,
+                                  bool& declined) {
+  if (t == b) return o;
+  if (o == b) return t;
+  // Both changed it. The same change on both sides, a leaf, or a directory one side removed:
+  // the general merge decides (and counts) those.
+  if (o == t || depth == 0 || !o || !t) {
+    declined = true;
+    return std::optional<Oid>();
+  }
+  std::vector<TreeEntry> eb, eo, et;
+  if (b) { XMAP_ASSIGN(eb, read_tree(repo, *b)); }
+  XMAP_ASSIGN(eo, read_tree(repo, *o));
+  XMAP_ASSIGN(et, read_tree(repo, *t));
+  std::vector<TreeEntry> out;
+  size_t i = 0, j = 0, k = 0;
+  auto at = [](const std::vector<TreeEntry>& v, size_t n, const std::string& name) -> std::optional<Oid> {
+    return n < v.size() && v[n].name == name ? std::optional(v[n].id) : std::nullopt;
+  };
+  while (i < eb.size() || j < eo.size() || k < et.size()) {
+    // The smallest name of the three heads (git order is byte order for same-kind names).
+    const std::string* name = nullptr;
+    for (const auto* v : {&eb, &eo, &et}) {
+      size_t n = v == &eb ? i : v == &eo ? j : k;
+      if (n < v->size() && (!name || (*v)[n].name < *name)) name = &(*v)[n].name;
+    }
+    std::string nm = *name;
+    std::optional<Oid> xb = at(eb, i, nm), xo = at(eo, j, nm), xt = at(et, k, nm);
+    uint32_t mode = xo ? eo[j].mode : xt ? et[k].mode : eb[i].mode;
+    if (xb) ++i;
+    if (xo) ++j;
+    if (xt) ++k;
+    XMAP_ASSIGN(std::optional<Oid> m, merge3(repo, trees, depth - 1, xb, xo, xt, declined));
+    if (declined) return std::optional<Oid>();
+    if (m) out.push_back({nm, mode, *m});
+  }
+  if (out.empty()) return std::optional<Oid>();
+  std::string data = serialize_tree(std::move(out));
+  Oid id = hash_object(ObjectType::tree, data);
+  trees.emplace_back(id, std::move(data));
+  return std::optional(id);
+}
+
+}  // namespace
+
+Result<std::optional<Oid>> add_only_merge_tree(git_repository* repo, PackWriter& pack, const Format& format,
+                                               const Oid& base, const Oid& ours, const Oid& theirs,
+                                               const Summary& summary) {
+  XMAP_ASSIGN(auto rb, read_tree(repo, base));
+  XMAP_ASSIGN(auto ro, read_tree(repo, ours));
+  XMAP_ASSIGN(auto rt, read_tree(repo, theirs));
+  auto find = [](const std::vector<TreeEntry>& es, std::string_view name) -> std::optional<Oid> {
+    for (const auto& e : es)
+      if (e.name == name) return e.id;
+    return std::nullopt;
+  };
+  const std::string nodes = entry_dir(EntryKind::node);
+  // Everything but nodes/ and summary must be the base's on both sides.
+  std::vector<std::string> names;
+  for (const auto* v : {&rb, &ro, &rt})
+    for (const auto& e : *v) names.push_back(e.name);
+  std::sort(names.begin(), names.end());
+  names.erase(std::unique(names.begin(), names.end()), names.end());
+  for (const std::string& n : names) {
+    if (n == nodes || n == "summary") continue;
+    if (find(ro, n) != find(rb, n) || find(rt, n) != find(rb, n)) return std::optional<Oid>();
+  }
+  bool declined = false;
+  std::vector<std::pair<Oid, std::string>> trees;
+  XMAP_ASSIGN(std::optional<Oid> merged, merge3(repo, trees, int(format.fanout) + 1, find(rb, nodes), find(ro, nodes),
+                                                find(rt, nodes), declined));
+  if (declined) return std::optional<Oid>();
+  for (const auto& [id, data] : trees) pack.add(ObjectType::tree, data, id);
+  std::vector<TreeEntry> root;
+  for (const auto& e : ro) {
+    if (e.name == nodes || e.name == "summary") continue;
+    root.push_back(e);
+  }
+  if (merged) root.push_back({nodes, 040000, *merged});
+  root.push_back({"summary", 0100644, pack.add(ObjectType::blob, summary.serialize())});
+  return std::optional(pack.add(ObjectType::tree, serialize_tree(std::move(root))));
+}
+
 Status diff_state_trees(git_repository* repo, const Format& format, const Oid& a, const Oid& b,
                         std::vector<RawChange>& out) {
   if (a == b) return Status::Ok();

@@ -28,6 +28,15 @@ Result<Oid> edit_state_tree(git_repository* repo, PackWriter& pack, const Format
                             const Oid& base, std::span<const StateEdit> edits,
                             const Summary& summary);
 
+// The three-way merge of states in which, since `base`, both sides only added nodes (every
+// directory but nodes/ is the base's on both sides, and format too): nodes/ merged as git
+// merges trees, reusing each side's subtrees where the other did not change them, with
+// `summary` as the new summary. nullopt when that does not hold, or when both sides changed
+// one entry (the caller's general merge decides those).
+Result<std::optional<Oid>> add_only_merge_tree(git_repository* repo, PackWriter& pack, const Format& format,
+                                               const Oid& base, const Oid& ours, const Oid& theirs,
+                                               const Summary& summary);
+
 Status diff_state_trees(git_repository* repo, const Format& format, const Oid& a, const Oid& b,
                         std::vector<RawChange>& out);
 

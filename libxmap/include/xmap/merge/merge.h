@@ -40,6 +40,9 @@ struct MergeOptions {
   PatchOptions commit;      // agent and time of the merge commit
   std::string theirs_name;  // for the message, e.g. "robot2/main"
   Matcher* matcher = nullptr;  // the localiser; nullptr: the descriptor matcher
+  // Γ∪ of two sides that only added nodes merges the trees as git does (WriteBatch::
+  // add_only_merge); tests turn it off to check that it gives the general merge's tree.
+  bool tree_merge = true;
 };
 
 // The merged state of two states with merge base `base` (all three trees), under
@@ -55,6 +58,7 @@ struct MergeOutcome {
   MergeStats stats;
   std::vector<MatchDecision> matches;
   std::vector<Decision> decisions;  // superseded (by) or revived nodes
+  bool tree_merge = false;          // made by Γ∪'s structural fast path
 };
 Result<MergeOutcome> merge_states(Repository& repo, WriteBatch& batch, const Oid& base,
                                   const Oid& ours, const Oid& theirs, const MergeOptions& options);

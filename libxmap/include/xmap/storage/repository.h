@@ -98,6 +98,11 @@ class WriteBatch {
   // Rewrites only the touched subtrees. Edits name each id at most once.
   virtual Result<Oid> edit_state(const Oid& base, std::span<const StateEdit> edits,
                                  const Summary& summary) = 0;
+  // The merge of states in which both sides only added nodes since `base`, as git merges
+  // trees (each side's untouched subtrees reused), with `summary`; nullopt when that does not
+  // hold or both sides added under one name. Γ∪'s fast path (merge.h).
+  virtual Result<std::optional<Oid>> add_only_merge(const Oid& base, const Oid& ours, const Oid& theirs,
+                                                     const Summary& summary) = 0;
   virtual Oid add_commit(const Oid& tree, std::span<const Oid> parents, const Signature& author,
                          const Signature& committer, std::string_view message) = 0;
   // Writes the pack and its index, fsyncs both and the directory, makes them visible.
