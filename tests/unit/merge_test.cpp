@@ -407,7 +407,7 @@ void run_match_schedules(Choice choice, int schedules, uint64_t first_seed) {
 
 int match_schedules() {
   const char* env = std::getenv("XMAP_PROPERTY_SCHEDULES");
-  return env ? std::max(1, std::atoi(env) / 10) : 100;
+  return env ? std::max(1, std::atoi(env) / 2) : 500;
 }
 
 TEST(Merge, MatchConvergesUnderRandomSchedules) { run_match_schedules(Choice::inliers, match_schedules(), 5000); }
