@@ -130,8 +130,10 @@ void PackWriter::add(ObjectType type, std::string_view data, const Oid& id) {
     size >>= 7;
   }
   out[n++] = static_cast<char>(c);
-  // Descriptors do not compress; small objects (trees, small nodes) do a little, cheaply.
-  int level = data.size() > 4096 ? Z_NO_COMPRESSION : Z_BEST_SPEED;
+  // Descriptors do not compress, and trees hardly do (mostly 20-byte object ids: level 1 takes
+  // a 2,755-byte fan-out tree to 2,295 bytes and a 64-byte leaf tree to 73, for 15 % of a
+  // merge's time in perf); small nodes compress a little, cheaply.
+  int level = type == ObjectType::tree || data.size() > 4096 ? Z_NO_COMPRESSION : Z_BEST_SPEED;
   z_stream& z = stream(level);
   z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(data.data()));
   z.avail_in = uInt(data.size());
