@@ -130,7 +130,7 @@ int run(int argc, char** argv) {
   fmt::print("\nmedian of {} runs after a warm-up, each on a fresh copy of A (wall seconds, process start included):\n",
              reps);
   fmt::print("  {:<44} {:>10}\n", "command", "seconds");
-  fmt::print("  {:<44} {:>10.4f}\n", "xmap merge b", t_xmap);
+  fmt::print("  {:<44} {:>10.4f}\n", "xmap merge --policy union b", t_xmap);
   fmt::print("  {:<44} {:>10.4f}\n", "git merge-tree --write-tree main b", t_git);
   auto all = [](const std::vector<double>& v) {
     std::string s;
