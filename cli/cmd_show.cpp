@@ -3,6 +3,7 @@
 #include "xmap/merge/diff.h"
 #include "xmap/merge/merge.h"
 #include "xmap/model/jsonl.h"
+#include "xmap/storage/live.h"
 
 namespace xmap::cli {
 
@@ -62,6 +63,10 @@ int show_node(Context& ctx, const Repository& repo, const Uuid& id, bool json) {
     XMAP_ASSIGN_OR_REPORT(memory, repo.read_memory(*memory_blob));
   }
   const char* status = node_blob ? "live" : tomb->superseded ? "superseded" : "deleted";
+  std::vector<LiveEdge> live;
+  if (node_blob) {
+    XMAP_ASSIGN_OR_REPORT(live, live_edges(repo, state, id));
+  }
 
   if (json) {
     nlohmann::json j;
@@ -89,6 +94,20 @@ int show_node(Context& ctx, const Repository& repo, const Uuid& id, bool json) {
       j["memory"] = nlohmann::json::object();
       for (const auto& [agent, n] : memory->visits) j["memory"][agent] = n;
     }
+    if (node_blob) {
+      j["live_edges"] = nlohmann::json::array();
+      for (const LiveEdge& e : live) {
+        Node carrier;  // node_to_json writes poses as record reads them
+        carrier.id = e.to;
+        carrier.edges.push_back(Edge{e.to, e.kind, e.pose, std::nullopt});
+        std::string line;
+        node_to_json(carrier, line);
+        auto edge = nlohmann::json::parse(line)["edges"][0];
+        edge["from"] = e.from.to_string();
+        edge["target"] = e.target.to_string();
+        j["live_edges"].push_back(edge);
+      }
+    }
     *ctx.out << j.dump() << "\n";
     return kExitOk;
   }
@@ -102,6 +121,12 @@ int show_node(Context& ctx, const Repository& repo, const Uuid& id, bool json) {
       o << fmt::format("match {} score {:.4f} inliers {}\n", m.other.to_string(), m.score, m.inliers);
   if (memory)
     for (const auto& [agent, n] : memory->visits) o << fmt::format("memory {} {}\n", agent, n);
+  // The live map's edges that are not the node's own as stored: re-attached from a node
+  // superseded into it, or followed through a superseded target.
+  for (const LiveEdge& e : live)
+    if (e.from != id || e.to != e.target)
+      o << "live-edge " << edge_kind_name(e.kind) << " " << e.to.to_string() << " " << pose_text(e.pose) << " from "
+        << e.from.to_string() << " target " << e.target.to_string() << "\n";
   return kExitOk;
 }
 

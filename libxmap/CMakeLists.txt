@@ -26,6 +26,7 @@ add_library(xmap_storage STATIC
   src/storage/patch.cpp
   src/storage/overlay.cpp
   src/storage/derive.cpp
+  src/storage/live.cpp
   src/storage/remote.cpp)
 target_link_libraries(xmap_storage PUBLIC xmap_model
   PRIVATE xmap_warnings PkgConfig::LIBGIT2 ZLIB::ZLIB)

@@ -242,7 +242,8 @@ test_expect_success 'show UUID of a node with only edges' '
 	test_cmp expect actual
 '
 
-test_expect_success 'show UUID --json of a live node is its JSON line plus status' '
+# U2's one edge is to U1, deleted since: it drops out of the live map.
+test_expect_success 'show UUID --json of a live node is its JSON line plus status and live edges' '
 	xmap -C repo show --json "$U2" >out &&
 	test_json_valid out &&
 	xmap -C repo export >export.jsonl &&
@@ -252,6 +253,7 @@ test_expect_success 'show UUID --json of a live node is its JSON line plus statu
 	show = json.load(open(sys.argv[1]))
 	line = json.load(open(sys.argv[2]))
 	assert show.pop("status") == "live"
+	assert show.pop("live_edges") == [], show
 	assert show == line, (show, line)
 	EOF
 '
@@ -449,6 +451,43 @@ test_expect_success 'stats --json' '
 	for k in ("nodes", "edges", "tombstones", "bytes"):
 	    assert j[k] == int(text[k]), k
 	EOF
+'
+
+# The live map re-attaches a superseded node's out-edges to its survivor and follows edges into
+# it, composing the poses: U1 is U2's view of one place, 0.5 m along x (the match pose).
+test_expect_success 'show of a live node lists its live-map edges, poses composed' '
+	xmap init live >/dev/null &&
+	cat >live.jsonl <<-EOF &&
+	{"id":"$U1","quality":{"vo_inliers":10},"edges":[{"to":"$U3","translation":[1,0,0]}]}
+	{"id":"$U2","quality":{"vo_inliers":20}}
+	{"id":"$U3"}
+	{"id":"$U4","edges":[{"to":"$U1","translation":[0,1,0]}]}
+	{"match":["$U1","$U2"],"score":0.5,"inliers":20,"translation":[0.5,0,0]}
+	EOF
+	xmap -C live record --nodes "$TRASH/live.jsonl" >/dev/null &&
+	xmap -C live show "$U2" >show &&
+	grep "^live-edge" show >actual &&
+	echo "live-edge odometry $U3 t=[0.5,0,0] q=[1,0,0,0] from $U1 target $U3" >expect &&
+	test_cmp expect actual &&
+	xmap -C live show "$U4" >show &&
+	grep "^edge odometry $U1 t=\[0,1,0\]" show &&
+	grep "^live-edge" show >actual &&
+	echo "live-edge odometry $U2 t=[0.5,1,0] q=[1,0,0,0] from $U4 target $U1" >expect &&
+	test_cmp expect actual &&
+	xmap -C live show "$U3" >show &&
+	! grep "^live-edge" show &&
+	xmap -C live show --json "$U2" >out &&
+	python3 - out <<-EOF
+	import json
+	j = json.load(open("out"))
+	assert j["live_edges"] == [{"to": "$U3", "kind": "odometry", "translation": [0.5, 0, 0],
+	                            "rotation": [1, 0, 0, 0], "from": "$U1", "target": "$U3"}], j["live_edges"]
+	EOF
+'
+
+test_expect_success 'show --json of a superseded node has no live edges' '
+	xmap -C live show --json "$U1" >out &&
+	python3 -c "import json; j = json.load(open(\"out\")); assert \"live_edges\" not in j, j"
 '
 
 test_done
