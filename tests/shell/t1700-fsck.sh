@@ -435,6 +435,32 @@ test_expect_success 'a match that only one of its nodes lists: asymmetric-match'
 	test_cmp expect out
 '
 
+# Donors with the same nodes, matched with another score or another pose: their blobs give one
+# end of the pair, or the supersession record, a verdict the other end does not share.
+test_expect_success 'a match its two nodes list with other scores: asymmetric-match' '
+	xmap init gm6 >/dev/null &&
+	sed "s/\"score\":0.5/\"score\":0.75/" gm.jsonl >gm6.jsonl &&
+	xmap -C gm6 record --nodes "$TRASH/gm6.jsonl" >/dev/null &&
+	m2=$(copy_blob gm6 HEAD:$M2 repo) &&
+	swap gm.list "$M2" $m2 >list &&
+	bad_state list &&
+	fsck_finds asymmetric-match "$M1" &&
+	grep "^asymmetric-match $M1: $U2 lists this node with another score, inliers or a pose that is not the inverse$" out &&
+	test_line_count = 2 out
+'
+
+test_expect_success 'a supersession whose pose is not the match pose: bad-tombstone' '
+	xmap init gm7 >/dev/null &&
+	sed "s/\"inliers\":12}/\"inliers\":12,\"translation\":[1,0,0]}/" gm.jsonl >gm7.jsonl &&
+	xmap -C gm7 record --nodes "$TRASH/gm7.jsonl" >/dev/null &&
+	t1=$(copy_blob gm7 HEAD:$T1 repo) &&
+	swap gm.list "$T1" $t1 >list &&
+	bad_state list &&
+	fsck_finds bad-tombstone "$T1" &&
+	grep "^bad-tombstone $T1: the pose of the supersession is not $U2.s match pose for this node$" out &&
+	test_line_count = 2 out
+'
+
 test_expect_success 'path memory of a node whose content the state does not hold: bad-memory' '
 	y9=$(git -C gm rev-parse HEAD:$Y9) &&
 	{ cat base.list && echo "100644 $y9 $Y9"; } >list &&

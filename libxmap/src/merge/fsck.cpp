@@ -226,10 +226,18 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
         continue;
       }
       auto back = lists.find(m.other);
-      bool mutual = back != lists.end() &&
-                    std::any_of(back->second.matches.begin(), back->second.matches.end(),
-                                [&](const Match& x) { return x.other == id; });
-      if (!mutual) check.problem("asymmetric-match", path, fmt::format("{} does not list this node", m.other.to_string()));
+      const Match* x = nullptr;
+      if (back != lists.end())
+        for (const Match& y : back->second.matches)
+          if (y.other == id) x = &y;
+      if (!x) {
+        check.problem("asymmetric-match", path, fmt::format("{} does not list this node", m.other.to_string()));
+      } else if (id < m.other && (x->score != m.score || x->inliers != m.inliers || !(x->pose == inverse(m.pose)))) {
+        // One verdict, seen from both ends: the same score and inliers, inverse poses.
+        check.problem("asymmetric-match", path,
+                      fmt::format("{} lists this node with another score, inliers or a pose that is not the inverse",
+                                  m.other.to_string()));
+      }
     }
   }
 
@@ -247,7 +255,8 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
         if (r > rank(id) && (!best || r > *best)) best = r;
       }
     bool superseded = t != tombs.end();
-    std::string path = entry_path(format, superseded ? EntryKind::tombstone : EntryKind::node, id);
+    EntryKind where = superseded ? EntryKind::tombstone : index.count(id) ? EntryKind::node : EntryKind::superseded;
+    std::string path = entry_path(format, where, id);
     if (best && !superseded)
       check.problem("wrong-survivor", path, fmt::format("live, but it matches {}, which γ ranks higher", best->second.to_string()));
     else if (!best && superseded)
@@ -255,6 +264,17 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
     else if (best && superseded && t->second.superseded->by != best->second)
       check.problem("wrong-survivor", path, fmt::format("superseded by {}, but γ ranks {} highest",
                                                         t->second.superseded->by.to_string(), best->second.to_string()));
+    else if (best && superseded) {
+      // The record's pose is the inverse of this node's match pose for the survivor, as the
+      // rule writes it (p_by = pose · p_id).
+      const Match* m = nullptr;
+      for (const Match& y : lists[id].matches)
+        if (y.other == best->second) m = &y;
+      if (m && !(inverse(m->pose) == t->second.superseded->pose))
+        check.problem("bad-tombstone", path,
+                      fmt::format("the pose of the supersession is not {}'s match pose for this node",
+                                  best->second.to_string()));
+    }
   }
 
   // Every supersession chain ends at a live node, without cycles. Resolves an id to the live
