@@ -216,6 +216,23 @@ test_expect_success 'a node stored under the wrong fan-out path is refused' '
 	refused "belongs at"
 '
 
+# The verifier does not take a blob on trust because the robot already holds it: under another
+# kind of entry it is another claim.
+test_expect_success 'a node blob the robot holds, placed as a match list, is refused' '
+	replace_blob "matches/${NODE_PATH#nodes/}" $NODE_BLOB &&
+	refused "not a version-1 match list"
+'
+
+test_expect_success 'a commit that takes a node out of the state without a tombstone is refused' '
+	GIT_INDEX_FILE="$TRASH/evil.index" git -C evil.xmap read-tree good &&
+	printf "0 0000000000000000000000000000000000000000\t%s\n" "$NODE_PATH" |
+		GIT_INDEX_FILE="$TRASH/evil.index" git -C evil.xmap update-index --index-info &&
+	tree=$(GIT_INDEX_FILE="$TRASH/evil.index" git -C evil.xmap write-tree) &&
+	git -C evil.xmap update-ref refs/heads/main good &&
+	peer_commit evil.xmap $tree &&
+	refused "the node left the state without a tombstone"
+'
+
 test_expect_success 'after all that, an honest fetch from the same peer still works' '
 	git -C evil.xmap update-ref refs/heads/main good &&
 	xmap -C a.xmap fetch -q evil &&

@@ -56,14 +56,17 @@ class Verifier {
       if (e.mode != kBlob) return fail(path, e.id, fmt::format("mode {:o}, want 100644", e.mode));
       if (entry_path(view_.format(), kind, *uuid) != path)
         return fail(path, e.id, fmt::format("belongs at '{}'", entry_path(view_.format(), kind, *uuid)));
-      if (!skip(e.id)) fresh_.push_back({kind, *uuid, path, e.id});
     }
     verified_.insert(id.hex());
     return Status::Ok();
   }
 
-  Status blobs(const Oid& state) {
-    for (const NewEntry& n : fresh_) {
+  // Every entry the commit adds or changes, whatever objects we already hold: a blob we trust
+  // under one kind of entry proves nothing under another (a node blob under matches/).
+  Status blobs(const Oid& state, const std::vector<NewEntry>& fresh) {
+    for (const NewEntry& n : fresh) {
+      std::string key = fmt::format("{}:{}", entry_dir(n.kind), n.blob.hex());
+      if (verified_.count(key)) continue;
       XMAP_ASSIGN(size_t size, view_.object_size(n.blob));
       if (size > limits_.max_blob) return fail(n.path, n.blob, fmt::format("{} bytes, over the limit of {}", size, limits_.max_blob));
       XMAP_ASSIGN(std::string data, view_.read_blob(n.blob));
@@ -136,7 +139,54 @@ class Verifier {
         XMAP_ASSIGN(auto sup, view_.entry(state, EntryKind::superseded, id));
         if (!sup) return fail(n.path, n.blob, fmt::format("refers to {}, whose content the state does not hold", id.to_string()));
       }
-      verified_.insert(n.blob.hex());
+      verified_.insert(key);
+    }
+    return Status::Ok();
+  }
+
+  // The entries of an id the commit touched agree with each other, also where the commit only
+  // removed some of them (superseded content taken away from under its record, say); and a node
+  // that lost its content is named by no match list.
+  Status consistent(const Oid& state, const Uuid& id, const std::optional<Oid>& old_matches) {
+    std::map<EntryKind, Oid> has;
+    for (EntryKind k : kEntryKinds) {
+      XMAP_ASSIGN(auto e, view_.entry(state, k, id));
+      if (e) has[k] = *e;
+    }
+    auto bad = [&](EntryKind at, const std::string& why) {
+      auto e = has.find(at);
+      return fail(entry_path(view_.format(), at, id), e != has.end() ? e->second : commit_, why);
+    };
+    // Entries only grow: a node leaves the live map for superseded/ or under a deletion
+    // tombstone, never out of the state (edges into it must still resolve).
+    if (has.empty())
+      return fail(entry_path(view_.format(), EntryKind::node, id), commit_, "the node left the state without a tombstone");
+    const bool live = has.count(EntryKind::node), kept = has.count(EntryKind::superseded);
+    std::optional<bool> supersession;
+    if (auto t = has.find(EntryKind::tombstone); t != has.end()) {
+      XMAP_ASSIGN(Tombstone tomb, view_.read_tombstone(t->second));
+      supersession = tomb.superseded.has_value();
+    }
+    if (live && (supersession || kept)) return bad(EntryKind::node, "the node is live and also tombstoned or superseded");
+    if (kept && supersession != true) return bad(EntryKind::superseded, "superseded content without a supersession record");
+    if (supersession == true && !kept) return bad(EntryKind::tombstone, "a supersession record without the superseded content");
+    if (!live && !kept) {
+      if (has.count(EntryKind::matches))
+        return bad(EntryKind::matches, "matches of a node whose content the state does not hold");
+      if (has.count(EntryKind::memory))
+        return bad(EntryKind::memory, "path memory of a node whose content the state does not hold");
+      if (old_matches) {
+        XMAP_ASSIGN(MatchList list, view_.read_matches(*old_matches));
+        for (const Match& m : list.matches) {
+          XMAP_ASSIGN(auto other, view_.entry(state, EntryKind::matches, m.other));
+          if (!other) continue;
+          XMAP_ASSIGN(MatchList theirs, view_.read_matches(*other));
+          for (const Match& x : theirs.matches)
+            if (x.other == id)
+              return fail(entry_path(view_.format(), EntryKind::matches, m.other), *other,
+                          fmt::format("refers to {}, whose content the state does not hold", id.to_string()));
+        }
+      }
     }
     return Status::Ok();
   }
@@ -147,7 +197,6 @@ class Verifier {
   const std::function<bool(const Oid&)>& trusted_;
   std::unordered_set<std::string>& verified_;
   const VerifyLimits& limits_;
-  std::vector<NewEntry> fresh_;
 };
 
 }  // namespace
@@ -183,7 +232,37 @@ Status verify_commit(const Repository& view, const Oid& commit, const Format& ou
   XMAP_ASSIGN(std::string format_text, view.read_blob(*format_blob));
   if (format_text != ours.serialize()) return v.fail("format", *format_blob, "another format than this repository's");
   for (const auto& [kind, tree] : dirs) XMAP_TRY(v.tree(tree, ours.fanout, kind, std::string(entry_dir(kind)) + "/"));
-  XMAP_TRY(v.blobs(state));
+
+  // What the commit changed against its first parent (or all of it): O(change).
+  std::vector<RawChange> changes;
+  std::optional<Oid> parent_state;
+  if (!info.parents.empty()) {
+    XMAP_ASSIGN(CommitInfo parent, view.read_commit(info.parents[0]));
+    parent_state = parent.tree;
+    XMAP_TRY(view.diff_states(parent.tree, state, changes));
+  } else {
+    for (EntryKind kind : kEntryKinds)
+      XMAP_TRY(view.for_each(state, kind, [&](const Uuid& id, const Oid& b) {
+        changes.push_back({kind, id, std::nullopt, b});
+        return Status::Ok();
+      }));
+  }
+  std::vector<NewEntry> fresh;
+  std::map<Uuid, std::optional<Oid>> touched;  // id -> its match list in the parent, if changed
+  for (const RawChange& c : changes) {
+    if (c.new_blob) fresh.push_back({c.kind, c.id, entry_path(ours, c.kind, c.id), *c.new_blob});
+    auto& old = touched[c.id];
+    if (c.kind == EntryKind::matches && c.old_blob) old = c.old_blob;
+  }
+  XMAP_TRY(v.blobs(state, fresh));
+  for (auto& [id, old_matches] : touched) {
+    if (!old_matches && parent_state) {
+      // The list did not change; if the node lost its content, its partners still must not
+      // name it.
+      XMAP_ASSIGN(old_matches, view.entry(*parent_state, EntryKind::matches, id));
+    }
+    XMAP_TRY(v.consistent(state, id, old_matches));
+  }
 
   // The summary adds up: the first parent's (or nothing), plus what changed.
   XMAP_ASSIGN(size_t ssize, view.object_size(*summary_blob));
@@ -192,17 +271,8 @@ Status verify_commit(const Repository& view, const Oid& commit, const Format& ou
   auto stored = Summary::parse(stext);
   if (!stored.ok()) return v.fail("summary", *summary_blob, stored.status().message());
   Summary expect;
-  std::vector<RawChange> changes;
-  if (!info.parents.empty()) {
-    XMAP_ASSIGN(CommitInfo parent, view.read_commit(info.parents[0]));
-    XMAP_ASSIGN(expect, view.summary(parent.tree));
-    XMAP_TRY(view.diff_states(parent.tree, state, changes));
-  } else {
-    for (EntryKind kind : {EntryKind::node, EntryKind::tombstone})
-      XMAP_TRY(view.for_each(state, kind, [&](const Uuid& id, const Oid& b) {
-        changes.push_back({kind, id, std::nullopt, b});
-        return Status::Ok();
-      }));
+  if (parent_state) {
+    XMAP_ASSIGN(expect, view.summary(*parent_state));
   }
   for (const RawChange& c : changes) {
     if (c.old_blob) XMAP_TRY(account(view, c.kind, *c.old_blob, -1, expect));
