@@ -24,6 +24,7 @@ int run_pull(Context& ctx, const PullArgs& a) {
   MergeOptions o;
   o.policy = policy;
   if (!a.choice.empty()) o.choice = parse_choice(a.choice);
+  if (Status s = check_choice(repo, o.choice); !s.ok()) return report(ctx, s);  // before any fetch
   XMAP_ASSIGN_OR_REPORT(o.commit, patch_options(ctx, repo, a.agent, ""));
   XMAP_ASSIGN_OR_REPORT(std::string url, remote_url(repo.git_dir(), a.remote));
   XMAP_ASSIGN_OR_REPORT(bool configured, is_remote(repo.git_dir(), a.remote));

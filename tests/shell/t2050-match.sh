@@ -408,12 +408,12 @@ test_expect_success 'with --choice memory, a merge or pull with another --choice
 	echo "error: this map chooses by memory (fixed when it was made); a fleet must use one choice policy" >expect &&
 	test_cmp expect err &&
 	test_repo_unchanged m.xmap before &&
-	head=$(git -C m.xmap rev-parse HEAD) && state=$(xmap -C m.xmap state) &&
+	rm -f m.xmap/FETCH_HEAD &&
 	test_must_fail --code=1 xmap -C m.xmap pull -q --choice appearance ../n.xmap >out 2>err &&
+	test_must_be_empty out &&
 	test_cmp expect err &&
-	test "$(git -C m.xmap rev-parse FETCH_HEAD)" = "$(git -C n.xmap rev-parse main)" &&
-	test "$(git -C m.xmap rev-parse HEAD)" = "$head" &&
-	test "$(xmap -C m.xmap state)" = "$state"
+	test_repo_unchanged m.xmap before &&
+	! test -e m.xmap/FETCH_HEAD
 '
 
 test_expect_success 'with --choice memory, visits recorded after the merge flip the survivor' '

@@ -85,14 +85,19 @@ Result<std::vector<Node>> load_nodes(const Repository& repo, const std::vector<s
 
 }  // namespace
 
+Status check_choice(const Repository& repo, std::optional<Choice> choice) {
+  if (choice && *choice != repo.format().choice)
+    return Error(Code::invalid, "this map chooses by {} (fixed when it was made); a fleet must use one choice policy",
+                 choice_name(repo.format().choice));
+  return Status::Ok();
+}
+
 const char* merge_policy_name(MergePolicy p) { return p == MergePolicy::union_ ? "union" : "match"; }
 
 Result<MergeOutcome> merge_states(Repository& repo, WriteBatch& batch, const Oid& base, const Oid& ours,
                                   const Oid& theirs, const MergeOptions& options) {
   const Choice choice = repo.format().choice;
-  if (options.choice && *options.choice != choice)
-    return Error(Code::invalid, "this map chooses by {} (fixed when it was made); a fleet must use one choice policy",
-                 choice_name(choice));
+  XMAP_TRY(check_choice(repo, options.choice));
   MergeOutcome out;
   if (ours == theirs) {
     out.tree = ours;
@@ -323,9 +328,7 @@ RecordedMerge parse_merge_message(std::string_view message) {
 
 Result<MergeResult> merge_into_head(Repository& repo, const Oid& theirs, const MergeOptions& options) {
   MergeResult result;
-  if (options.choice && *options.choice != repo.format().choice)
-    return Error(Code::invalid, "this map chooses by {} (fixed when it was made); a fleet must use one choice policy",
-                 choice_name(repo.format().choice));
+  XMAP_TRY(check_choice(repo, options.choice));
   XMAP_ASSIGN(Oid ours, repo.head());
   XMAP_ASSIGN(bool in_ours, repo.is_ancestor(theirs, ours));
   if (in_ours) {

@@ -60,6 +60,10 @@ struct MergeOutcome {
   std::vector<Decision> decisions;  // superseded (by) or revived nodes
   bool tree_merge = false;          // made by Γ∪'s structural fast path
 };
+// Refuses a choice policy other than the map's (Code::invalid): robots choosing differently
+// would diverge. nullopt: the map's.
+Status check_choice(const Repository& repo, std::optional<Choice> choice);
+
 Result<MergeOutcome> merge_states(Repository& repo, WriteBatch& batch, const Oid& base,
                                   const Oid& ours, const Oid& theirs, const MergeOptions& options);
 
