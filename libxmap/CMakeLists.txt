@@ -1,4 +1,5 @@
-# One target per module; arrows point one way: base <- model <- storage <- merge.
+# One target per module; arrows point one way: base <- model <- storage <- merge <- vision,
+# and model <- world (the street world renders frames; it knows nothing of repositories).
 set(XMAP_INCLUDE ${CMAKE_CURRENT_SOURCE_DIR}/include)
 
 add_library(xmap_base STATIC
@@ -42,6 +43,33 @@ add_library(xmap_merge STATIC
   src/merge/simulate.cpp)
 target_link_libraries(xmap_merge PUBLIC xmap_storage PRIVATE xmap_warnings)
 
+# The localiser: features, the place vocabulary, verification; the matcher Γ_M uses.
+add_library(xmap_vision STATIC
+  src/vision/features.cpp
+  src/vision/vocabulary.cpp
+  src/vision/database.cpp
+  src/vision/localiser.cpp
+  src/vision/ebn.cpp)
+target_include_directories(xmap_vision PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(xmap_vision PUBLIC xmap_merge opencv_core opencv_imgproc opencv_features2d opencv_calib3d
+  PRIVATE xmap_warnings)
+
+# Frames from image files and videos: OpenCV's imgcodecs and videoio pull in a hundred-odd
+# shared libraries (GDAL, ffmpeg, GStreamer), a quarter of a second at every start, so only
+# the programs that read frames link this.
+add_library(xmap_vision_io STATIC
+  src/vision/frames.cpp)
+target_link_libraries(xmap_vision_io PUBLIC xmap_vision opencv_imgcodecs opencv_videoio PRIVATE xmap_warnings)
+
+# The street world: facades textured with real photographs, frames rendered by homography.
+add_library(xmap_world STATIC
+  src/world/world.cpp
+  src/world/render.cpp
+  src/world/foray.cpp)
+target_include_directories(xmap_world PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(xmap_world PUBLIC xmap_model ${OpenCV_LIBS}
+  PRIVATE xmap_warnings nlohmann_json::nlohmann_json)
+
 # The whole library, for the CLI and tests.
 add_library(xmap INTERFACE)
-target_link_libraries(xmap INTERFACE xmap_merge xmap_storage xmap_model xmap_base)
+target_link_libraries(xmap INTERFACE xmap_vision_io xmap_vision xmap_world xmap_merge xmap_storage xmap_model xmap_base)

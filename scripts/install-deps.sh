@@ -9,6 +9,7 @@ packages="
   libgtest-dev libgmock-dev nlohmann-json3-dev libsimdjson-dev
   libssl-dev zlib1g-dev groff-base python3
   gnuplot-nox fonts-dejavu-core
+  libopencv-dev opencv-doc visp-images-data
 "
 
 missing=""

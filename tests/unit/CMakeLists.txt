@@ -7,3 +7,14 @@ add_executable(xmap_unit_tests
 target_include_directories(xmap_unit_tests PRIVATE ${CMAKE_SOURCE_DIR}/tests/support)
 target_link_libraries(xmap_unit_tests PRIVATE xmap GTest::gtest_main xmap_warnings)
 gtest_discover_tests(xmap_unit_tests)
+
+# The localiser, the vocabulary and the street world: OpenCV-heavy, so a binary of their own.
+add_executable(xmap_vision_tests
+  vocabulary_test.cpp
+  world_test.cpp
+  localiser_test.cpp)
+target_include_directories(xmap_vision_tests PRIVATE ${CMAKE_SOURCE_DIR}/tests/support)
+target_link_libraries(xmap_vision_tests PRIVATE xmap GTest::gtest_main xmap_warnings)
+target_compile_definitions(xmap_vision_tests PRIVATE XMAP_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  XMAP_DEFAULT_VOCABULARY="${CMAKE_BINARY_DIR}/share/xmap/default.xvoc")
+gtest_discover_tests(xmap_vision_tests)

@@ -1,0 +1,146 @@
+#include "xmap/vision/ebn.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include "xmap/model/codec.h"
+
+namespace xmap::vision {
+
+Foray::Foray(const Localiser& localiser, ExperienceOptions options,
+             std::function<std::vector<Uuid>(const Uuid&)> neighbours)
+    : loc_(localiser),
+      own_(localiser.shared_vocabulary(), localiser.feature_params(), localiser.params()),
+      opt_(std::move(options)),
+      neighbours_(std::move(neighbours)) {}
+
+Uuid Foray::new_id() {
+  // A stream of ids from (seed, agent): a rerun of the same foray records the same patch.
+  uint32_t h = 2166136261u;  // FNV-1a: the same on every machine, unlike std::hash
+  for (unsigned char c : opt_.agent) h = (h ^ c) * 16777619u;
+  std::seed_seq seq{static_cast<uint32_t>(opt_.seed), static_cast<uint32_t>(opt_.seed >> 32), h,
+                    static_cast<uint32_t>(counter_++)};
+  std::mt19937_64 rng(seq);
+  return Uuid::random(rng);
+}
+
+FrameOutcome Foray::step(ForayFrame frame) {
+  FrameOutcome out;
+  out.name = frame.name;
+  // Odometry: given, else visual odometry against the previous frame (metric where depth
+  // gave 3D points; otherwise up to scale, taken as unit length).
+  if (frame.odometry) {
+    out.odometry = *frame.odometry;
+  } else if (previous_) {
+    Verification v = verify(frame.view, *previous_, loc_.params());
+    if (v.inliers >= loc_.params().min_inliers) {
+      out.odometry = v.pose;
+      out.odometry_metric = v.metric;
+    } else {
+      out.odometry_metric = false;  // lost: assume standing still rather than invent motion
+    }
+  }
+  out.travelled = out.odometry.translation.norm();
+  previous_ = frame.view;
+  anchor_from_current_ = compose(anchor_from_current_, out.odometry);
+  since_localised_ += out.travelled;
+
+  std::vector<Uuid> prior, prior_own;
+  if (anchor_) {
+    if (auto it = added_index_.find(*anchor_); it != added_index_.end()) {
+      prior_own.push_back(*anchor_);
+      for (const Edge& e : added_[it->second].edges) (added_index_.count(e.to) ? prior_own : prior).push_back(e.to);
+    } else {
+      prior.push_back(*anchor_);
+      if (neighbours_)
+        for (const Uuid& n : neighbours_(*anchor_)) prior.push_back(n);
+    }
+  }
+  out.localisation = loc_.localise(frame.view, prior);
+  Localisation own;
+  if (!out.localisation.ok && own_.size()) own = own_.localise(frame.view, prior_own);
+  if (out.localisation.ok) {
+    const Uuid m = out.localisation.node;
+    out.node = m;
+    ++visits_[m];
+    // A new node of this foray learns where the map node it now sees is.
+    if (anchor_) {
+      if (auto it = added_index_.find(*anchor_); it != added_index_.end()) {
+        Node& a = added_[it->second];
+        bool have = std::any_of(a.edges.begin(), a.edges.end(), [&](const Edge& e) { return e.to == m; });
+        if (!have) {
+          Edge e;
+          e.to = m;
+          e.kind = EdgeKind::localisation;
+          e.pose = compose(anchor_from_current_, inverse(out.localisation.pose));
+          a.edges.push_back(e);
+        }
+      }
+    }
+    anchor_ = m;
+    anchor_from_current_ = out.localisation.pose;
+    dropouts_.push_back(since_localised_);
+    since_localised_ = 0;
+  } else if (own.ok) {
+    out.own = true;
+    out.node = own.node;
+    anchor_ = own.node;
+    anchor_from_current_ = own.pose;
+  } else if (opt_.record && frame.view.features.count() >= loc_.params().min_inliers) {
+    Node n;
+    n.id = new_id();
+    n.agent = opt_.agent;
+    n.time = frame.time;
+    n.product = frame.product;
+    n.quality = frame.quality;
+    n.descriptors = to_descriptors(frame.view.features);
+    n.keypoints = frame.view.features.keypoints;
+    for (uint32_t i = 0; i < frame.view.points.size(); ++i) {
+      const Eigen::Vector3f& p = frame.view.points[i];
+      if (std::isfinite(p.x()) && std::isfinite(p.y()) && std::isfinite(p.z()) && p.z() > 0)
+        n.landmarks.push_back({i, p});
+    }
+    set_node_intrinsics(n, frame.view.camera);
+    if (anchor_) {
+      Edge e;
+      e.to = *anchor_;
+      e.kind = added_index_.count(*anchor_) ? EdgeKind::odometry : EdgeKind::localisation;
+      e.pose = inverse(anchor_from_current_);  // the anchor's pose in the new node's frame
+      n.edges.push_back(e);
+    }
+    out.added = true;
+    out.node = n.id;
+    own_.add(n);
+    added_index_[n.id] = added_.size();
+    added_.push_back(std::move(n));
+    anchor_ = out.node;
+    anchor_from_current_ = Pose{};
+    // Recording an experience is not a localisation: the drop-out runs on.
+  }
+  out.dropout = since_localised_;
+  outcomes_.push_back(out);
+  return out;
+}
+
+PatchInput Foray::patch() const {
+  PatchInput p;
+  size_t line = 1;
+  for (const Node& n : added_) {
+    Node c = n;
+    std::sort(c.edges.begin(), c.edges.end(),
+              [](const Edge& x, const Edge& y) { return x.to != y.to ? x.to < y.to : x.kind < y.kind; });
+    p.inserts.push_back({std::move(c), line++});
+  }
+  for (const auto& [id, count] : visits_)
+    if (!added_index_.count(id)) p.visits.push_back({id, count, line++, opt_.agent});
+  return p;
+}
+
+std::vector<double> Foray::dropouts() const {
+  std::vector<double> d = dropouts_;
+  if (since_localised_ > 0 || d.empty()) d.push_back(since_localised_);
+  return d;
+}
+
+}  // namespace xmap::vision

@@ -1,0 +1,221 @@
+// The localiser on imagery no one here made: opencv-doc's leuven pair (relative pose against
+// the intrinsics given), graf1/graf3 (homography against H1to3p.xml), ViSP's cube sequence (map
+// one part, localise the other) and vtest.avi (a place never seen, which must not localise).
+// The data comes from Debian packages that scripts/install-deps.sh installs; a missing file
+// fails the test.
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "xmap/model/codec.h"
+#include "xmap/vision/ebn.h"
+#include "xmap/vision/frames.h"
+#include "xmap/vision/localiser.h"
+
+namespace xmap::vision {
+namespace {
+
+const std::string kOpencvData = "/usr/share/doc/opencv-doc/examples/data/";
+const std::string kCube = "/usr/share/visp-images-data/ViSP-images/cube/";
+
+std::string need(const std::string& path, const char* package) {
+  if (!std::filesystem::exists(path))
+    ADD_FAILURE() << path << " is missing: install the Debian package " << package << " (scripts/install-deps.sh)";
+  return path;
+}
+
+std::shared_ptr<const Vocabulary> vocabulary() {
+  static std::shared_ptr<const Vocabulary> v = [] {
+    std::string path = XMAP_DEFAULT_VOCABULARY;
+    std::ifstream in(path, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    auto parsed = Vocabulary::parse(bytes);
+    if (!parsed.ok()) {
+      ADD_FAILURE() << "default vocabulary " << path << ": " << parsed.status().message();
+      return std::shared_ptr<const Vocabulary>();
+    }
+    return std::shared_ptr<const Vocabulary>(std::make_shared<Vocabulary>(std::move(parsed).value()));
+  }();
+  return v;
+}
+
+cv::Mat gray(const std::string& path) {
+  cv::Mat m = cv::imread(path, cv::IMREAD_GRAYSCALE);
+  EXPECT_FALSE(m.empty()) << path;
+  return m;
+}
+
+View view_of(const cv::Mat& img, const Intrinsics& k, const LocaliserParams& p, uint32_t features = 2000) {
+  View v;
+  FeatureParams fp;
+  fp.features = features;
+  v.features = extract(img, fp);
+  v.camera = k;
+  quantise(v, *vocabulary(), p);
+  return v;
+}
+
+TEST(Localiser, LeuvenRelativePoseAgreesWithAnIndependentEstimate) {
+  auto vocab = vocabulary();
+  ASSERT_TRUE(vocab);
+  cv::Mat a = gray(need(kOpencvData + "leuvenA.jpg", "opencv-doc"));
+  cv::Mat b = gray(need(kOpencvData + "leuvenB.jpg", "opencv-doc"));
+  // The intrinsics the data gives (essential_mat_data.txt).
+  Intrinsics k;
+  k.fx = 651.4462353114224;
+  k.fy = 653.7348054191838;
+  k.cx = 376.27522319223914;
+  k.cy = 280.1106539526218;
+  k.calibrated = true;
+  LocaliserParams p;
+  View va = view_of(a, k, p), vb = view_of(b, k, p);
+  Verification v = verify(vb, va, p);
+  EXPECT_EQ(v.geometry, Geometry::essential);
+  EXPECT_GE(v.inliers, p.min_inliers);
+  // The reference: every descriptor against every other (no vocabulary), OpenCV's MAGSAC.
+  cv::Ptr<cv::ORB> orb = cv::ORB::create(4000);
+  std::vector<cv::KeyPoint> ka, kb;
+  cv::Mat da, db;
+  orb->detectAndCompute(a, cv::noArray(), ka, da);
+  orb->detectAndCompute(b, cv::noArray(), kb, db);
+  cv::BFMatcher bf(cv::NORM_HAMMING, true);
+  std::vector<cv::DMatch> m;
+  bf.match(db, da, m);
+  std::vector<cv::Point2f> pb, pa;
+  for (const auto& d : m) {
+    pb.push_back(kb[static_cast<size_t>(d.queryIdx)].pt);
+    pa.push_back(ka[static_cast<size_t>(d.trainIdx)].pt);
+  }
+  cv::Matx33d K(k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1);
+  cv::Mat mask;
+  cv::Mat E = cv::findEssentialMat(pb, pa, K, cv::USAC_MAGSAC, 0.999, 1.0, mask);
+  cv::Mat R, t;
+  int good = cv::recoverPose(E, pb, pa, K, R, t, mask);
+  ASSERT_GT(good, 50);
+  Eigen::Matrix3d Re;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) Re(i, j) = R.at<double>(i, j);
+  Eigen::Quaterniond qref(Re);
+  double deg = v.pose.rotation.angularDistance(qref) * 180 / M_PI;
+  Eigen::Vector3d tref(t.at<double>(0), t.at<double>(1), t.at<double>(2));
+  double tdeg = std::acos(std::clamp(v.pose.translation.normalized().dot(tref.normalized()), -1.0, 1.0)) * 180 / M_PI;
+  EXPECT_LT(deg, 2.0) << "rotation differs from the reference by " << deg << " degrees";
+  EXPECT_LT(tdeg, 10.0) << "translation direction differs by " << tdeg << " degrees";
+  // The pair is a real viewpoint change: a rotation of several degrees.
+  EXPECT_GT(v.pose.rotation.angularDistance(Eigen::Quaterniond::Identity()) * 180 / M_PI, 2.0);
+  RecordProperty("inliers", static_cast<int>(v.inliers));
+}
+
+TEST(Localiser, GrafHomographyAgreesWithGroundTruth) {
+  auto vocab = vocabulary();
+  ASSERT_TRUE(vocab);
+  cv::Mat a = gray(need(kOpencvData + "graf1.png", "opencv-doc"));
+  cv::Mat b = gray(need(kOpencvData + "graf3.png", "opencv-doc"));
+  cv::FileStorage fs(need(kOpencvData + "H1to3p.xml", "opencv-doc"), cv::FileStorage::READ);
+  cv::Mat H;
+  fs["H13"] >> H;
+  ASSERT_EQ(H.rows, 3);
+  LocaliserParams p;
+  // No calibration: geometry that needs none.
+  View va = view_of(a, Intrinsics{}, p), vb = view_of(b, Intrinsics{}, p);
+  Verification v = verify(va, vb, p);  // graf1 pixels to graf3 pixels, as H1to3p
+  ASSERT_EQ(v.geometry, Geometry::homography) << "inliers " << v.inliers << " matches " << v.matches;
+  EXPECT_GE(v.inliers, p.min_inliers);
+  double worst = 0;
+  for (double x = 100; x <= 700; x += 100)
+    for (double y = 100; y <= 540; y += 110) {
+      Eigen::Vector3d e = v.homography * Eigen::Vector3d(x, y, 1);
+      cv::Mat g = H * (cv::Mat_<double>(3, 1) << x, y, 1);
+      double dx = e.x() / e.z() - g.at<double>(0) / g.at<double>(2);
+      double dy = e.y() / e.z() - g.at<double>(1) / g.at<double>(2);
+      worst = std::max(worst, std::hypot(dx, dy));
+    }
+  EXPECT_LT(worst, 5.0) << "pixels off the ground-truth homography (inliers " << v.inliers << ")";
+}
+
+std::vector<cv::Mat> cube_frames() {
+  std::vector<cv::Mat> out;
+  for (int i = 0; i < 80; ++i) out.push_back(gray(need(fmt::format("{}image.{:04}.pgm", kCube, i), "visp-images-data")));
+  return out;
+}
+
+TEST(Localiser, CubeSequenceMapOnePartLocaliseTheOther) {
+  auto vocab = vocabulary();
+  ASSERT_TRUE(vocab);
+  auto frames = cube_frames();
+  Localiser loc(vocab, FeatureParams{}, LocaliserParams{});
+  // Map the even frames by EBN, then localise the odd ones: each sits between two mapped views.
+  ExperienceOptions eo;
+  eo.agent = "cube";
+  Foray mapping(loc, eo);
+  Intrinsics k = Intrinsics::guess(frames[0].cols, frames[0].rows);
+  for (size_t i = 0; i < frames.size(); i += 2) {
+    ForayFrame f;
+    f.view = loc.make_view(frames[i], k, nullptr, nullptr);
+    f.name = std::to_string(i);
+    mapping.step(std::move(f));
+  }
+  PatchInput patch = mapping.patch();
+  ASSERT_GT(patch.inserts.size(), 0u);
+  EXPECT_LT(patch.inserts.size(), 40u) << "EBN added a node for every frame: nothing localised against its own map";
+  for (const auto& ins : patch.inserts) {
+    Node n = ins.node;
+    ASSERT_TRUE(canonicalize(n).ok());
+    loc.add(n);
+  }
+  size_t ok = 0;
+  for (size_t i = 1; i < frames.size(); i += 2) ok += loc.localise(loc.make_view(frames[i], k, nullptr, nullptr)).ok;
+  EXPECT_GE(ok, 36u) << "of 40 held-out frames localised against " << patch.inserts.size() << " nodes";
+  RecordProperty("nodes", static_cast<int>(patch.inserts.size()));
+  RecordProperty("localised", static_cast<int>(ok));
+
+  // A place never seen: the pedestrians of vtest.avi must not localise against the cube.
+  auto src = open_frames(need(kOpencvData + "vtest.avi", "opencv-doc"));
+  ASSERT_TRUE(src.ok()) << src.status().message();
+  cv::Mat g;
+  std::string name;
+  size_t seen = 0, wrong = 0;
+  for (size_t i = 0; i < 795; ++i) {
+    auto more = (*src)->next(&g, &name);
+    ASSERT_TRUE(more.ok());
+    if (!*more) break;
+    if (i % 5) continue;
+    ++seen;
+    wrong += loc.localise(loc.make_view(g, Intrinsics::guess(g.cols, g.rows), nullptr, nullptr)).ok;
+  }
+  EXPECT_GE(seen, 150u);
+  EXPECT_EQ(wrong, 0u) << "frames of vtest.avi localised against the cube";
+}
+
+TEST(Localiser, VerdictIsTheSameWhicheverSideAsks) {
+  auto vocab = vocabulary();
+  ASSERT_TRUE(vocab);
+  auto frames = cube_frames();
+  Intrinsics k = Intrinsics::guess(frames[0].cols, frames[0].rows);
+  auto node_of = [&](const cv::Mat& img, uint8_t tag) {
+    Node n;
+    n.id.bytes.fill(tag);
+    Features f = extract(img, FeatureParams{});
+    n.descriptors = to_descriptors(f);
+    n.keypoints = f.keypoints;
+    set_node_intrinsics(n, k);
+    return n;
+  };
+  std::vector<Node> a{node_of(frames[10], 1)}, b{node_of(frames[12], 2)};
+  auto m = make_localiser_matcher(vocab);
+  auto ab = m->match(a, b, nullptr);
+  auto ba = m->match(b, a, nullptr);
+  ASSERT_TRUE(ab.ok() && ba.ok());
+  ASSERT_EQ(ab->size(), 1u);
+  ASSERT_EQ(ba->size(), 1u);
+  EXPECT_EQ((*ab)[0].inliers, (*ba)[0].inliers);
+  EXPECT_EQ((*ab)[0].score, (*ba)[0].score);
+  EXPECT_TRUE((*ab)[0].pose == (*ba)[0].pose);
+}
+
+}  // namespace
+}  // namespace xmap::vision
