@@ -27,17 +27,35 @@ add_library(xmap_cli STATIC
   cmd_push.cpp
   cmd_clone.cpp
   cmd_simulate.cpp
+  vision.cpp
+  forward.cpp
   plot.cpp
   transfer.cpp)
 target_include_directories(xmap_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_compile_definitions(xmap_cli PUBLIC XMAP_VERSION="${PROJECT_VERSION}")
-target_link_libraries(xmap_cli PUBLIC xmap CLI11::CLI11 nlohmann_json::nlohmann_json
-  PRIVATE xmap_warnings)
+target_link_libraries(xmap_cli PUBLIC xmap_vision xmap_merge xmap_storage xmap_model xmap_base CLI11::CLI11
+  nlohmann_json::nlohmann_json PRIVATE xmap_warnings)
+
+# The commands that see: frames from files and videos, the street world (vision.h says why they
+# live in an executable of their own).
+add_library(xmap_cli_vision STATIC
+  cmd_vocab.cpp
+  cmd_world.cpp
+  cmd_localise.cpp
+  foray.cpp
+  record_frames.cpp)
+target_link_libraries(xmap_cli_vision PUBLIC xmap_cli xmap_vision_io xmap_world PRIVATE xmap_warnings)
 
 add_executable(xmap_exe main.cpp)
 set_target_properties(xmap_exe PROPERTIES OUTPUT_NAME xmap RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 target_link_libraries(xmap_exe PRIVATE xmap_cli xmap_warnings)
 install(TARGETS xmap_exe RUNTIME DESTINATION bin)
+
+add_executable(xmap_vision_exe main.cpp)
+set_target_properties(xmap_vision_exe PROPERTIES OUTPUT_NAME xmap-vision RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+target_compile_definitions(xmap_vision_exe PRIVATE XMAP_VISION)
+target_link_libraries(xmap_vision_exe PRIVATE xmap_cli_vision xmap_warnings)
+install(TARGETS xmap_vision_exe RUNTIME DESTINATION bin)
 
 # The merge strategy git runs for `git merge -s xmap` (git looks for git-merge-NAME in its
 # exec-path and on PATH), beside xmap in the build tree and when installed.
@@ -46,3 +64,15 @@ set_target_properties(git_merge_xmap_exe PROPERTIES OUTPUT_NAME git-merge-xmap
   RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 target_link_libraries(git_merge_xmap_exe PRIVATE xmap_cli xmap_warnings)
 install(TARGETS git_merge_xmap_exe RUNTIME DESTINATION bin)
+
+# The default place vocabulary, trained at build time by the xmap just built from photographs
+# no test evaluates on (scripts/train-vocabulary.sh, doc/vocabulary.md). Byte-identical run to run.
+set(XMAP_DEFAULT_VOCABULARY ${CMAKE_BINARY_DIR}/share/xmap/default.xvoc)
+add_custom_command(
+  OUTPUT ${XMAP_DEFAULT_VOCABULARY}
+  COMMAND ${PROJECT_SOURCE_DIR}/scripts/train-vocabulary.sh $<TARGET_FILE:xmap_vision_exe> ${XMAP_DEFAULT_VOCABULARY}
+  DEPENDS xmap_vision_exe ${PROJECT_SOURCE_DIR}/scripts/train-vocabulary.sh
+  COMMENT "Training the default place vocabulary"
+  VERBATIM)
+add_custom_target(default_vocabulary ALL DEPENDS ${XMAP_DEFAULT_VOCABULARY})
+install(FILES ${XMAP_DEFAULT_VOCABULARY} DESTINATION share/xmap)

@@ -1,5 +1,6 @@
 // xmap merge: merge another state's history into the current branch.
 #include "common.h"
+#include "vision.h"
 #include "xmap/merge/merge.h"
 
 namespace xmap::cli {
@@ -79,6 +80,8 @@ int run_merge(Context& ctx, const MergeArgs& a) {
   if (!a.choice.empty()) o.choice = parse_choice(a.choice);
   o.theirs_name = a.rev;
   XMAP_ASSIGN_OR_REPORT(o.commit, patch_options(ctx, repo, a.agent, ""));
+  XMAP_ASSIGN_OR_REPORT(std::unique_ptr<Matcher> matcher, repo_matcher(repo));
+  o.matcher = matcher.get();
   XMAP_ASSIGN_OR_REPORT(MergeResult r, merge_into_head(repo, theirs, o));
   print_merge(ctx, r, a.json);
   return kExitOk;

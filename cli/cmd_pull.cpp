@@ -1,5 +1,6 @@
 // xmap pull: fetch from a peer, then merge its HEAD branch.
 #include "transfer.h"
+#include "vision.h"
 #include "xmap/merge/merge.h"
 
 namespace xmap::cli {
@@ -37,6 +38,8 @@ int run_pull(Context& ctx, const PullArgs& a) {
   o.theirs_name = configured ? a.remote + "/" + f.head_branch : url;
   // Reopen: the fetched objects arrived in packs this handle has not seen.
   XMAP_ASSIGN_OR_REPORT(Repository fresh, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(std::unique_ptr<Matcher> matcher, repo_matcher(fresh));
+  o.matcher = matcher.get();
   XMAP_ASSIGN_OR_REPORT(MergeResult m, merge_into_head(fresh, theirs, o));
   if (a.json) {
     auto j = merge_json(m);

@@ -77,6 +77,9 @@ void setup_push(CLI::App&, Context&);
 void setup_clone(CLI::App&, Context&);
 void setup_hooks(CLI::App&, Context&);
 void setup_simulate(CLI::App&, Context&);
+void setup_vocab(CLI::App&, Context&);
+void setup_world(CLI::App&, Context&);
+void setup_localise(CLI::App&, Context&);
 
 // Resolves REV (default HEAD) to a commit.
 Result<Oid> resolve_rev(const Repository& repo, const std::string& rev);

@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "vision.h"
 #include "xmap/merge/merge.h"
 #include "xmap/storage/repository.h"
 
@@ -211,6 +212,8 @@ int run(int argc, char** argv) {
   MergeOptions options;
   XMAP_ASSIGN_OR_FAIL(options.policy, choose_policy(args.xopts));
   options.theirs_name = theirs_name;
+  XMAP_ASSIGN_OR_FAIL(std::unique_ptr<xmap::Matcher> matcher, xmap::cli::repo_matcher(repo));
+  options.matcher = matcher.get();
   XMAP_ASSIGN_OR_FAIL(Oid ours, repo.resolve(args.head));
   XMAP_ASSIGN_OR_FAIL(Oid theirs, repo.resolve(remote));
 

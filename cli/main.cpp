@@ -7,6 +7,10 @@
 #include <exception>
 
 #include "common.h"
+#include "vision.h"
+#ifdef XMAP_VISION
+#include <opencv2/core/utils/logger.hpp>
+#endif
 
 namespace {
 
@@ -15,12 +19,24 @@ constexpr xmap::cli::Setup kCommands[] = {
     xmap::cli::setup_log,   xmap::cli::setup_show,   xmap::cli::setup_state,  xmap::cli::setup_stats,
     xmap::cli::setup_diff,  xmap::cli::setup_export, xmap::cli::setup_fsck,   xmap::cli::setup_merge,
     xmap::cli::setup_remote, xmap::cli::setup_fetch, xmap::cli::setup_pull, xmap::cli::setup_push, xmap::cli::setup_clone, xmap::cli::setup_hooks, xmap::cli::setup_simulate,
+#ifdef XMAP_VISION
+    xmap::cli::setup_vocab, xmap::cli::setup_world, xmap::cli::setup_localise,
+#else
+    xmap::cli::setup_forward_vocab, xmap::cli::setup_forward_world, xmap::cli::setup_forward_localise,
+#endif
 };
 
 }  // namespace
 
 int main(int argc, char** argv) {
   using namespace xmap::cli;
+  keep_arguments(argc, argv);
+#ifdef XMAP_VISION
+  record_frames_runner = run_record_frames;
+  // OpenCV logs to stderr on its own (a codec's complaint, a backend it tried); xmap reports
+  // every failure itself, once, as an error line.
+  cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
+#endif
   Context ctx;
   CLI::App app{"xmap: version robot experience maps in git repositories", "xmap"};
   app.require_subcommand(1);

@@ -22,3 +22,10 @@ add_test(NAME bench-smoke
     $<TARGET_FILE:bench_record> $<TARGET_FILE:bench_diff> $<TARGET_FILE:bench_state>
     $<TARGET_FILE:bench_merge> $<TARGET_FILE:bench_pull> $<TARGET_FILE:bench_match>)
 set_tests_properties(bench-smoke PROPERTIES TIMEOUT 60 ENVIRONMENT "XMAP=$<TARGET_FILE:xmap_exe>")
+
+# The localiser on the street world: EBN, false localisations, speed, scale, Γ_M (issue 4).
+add_executable(bench_localise bench_localise.cpp)
+target_link_libraries(bench_localise PRIVATE xmap_bench_util xmap xmap_warnings)
+target_compile_definitions(bench_localise PRIVATE
+  XMAP_DEFAULT_VOCABULARY="${CMAKE_BINARY_DIR}/share/xmap/default.xvoc")
+add_dependencies(bench_localise default_vocabulary)

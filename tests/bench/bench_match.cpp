@@ -171,7 +171,7 @@ int run(int argc, char** argv) {
     const std::string base_path = tmp / fmt::format("n{}.xmap", n), work_path = tmp / "work.xmap";
     t0 = bench::Clock::now();
     {
-      xmap::Repository repo = need(xmap::Repository::init(base_path, {xmap::Format{1, 2, xmap::Choice::inliers}, ""}), "init");
+      xmap::Repository repo = need(xmap::Repository::init(base_path, {xmap::Format{1, 2, xmap::Choice::inliers, {}, {}}, {}, ""}), "init");
       xmap::Oid root = need(repo.head(), "head");
       if (!repo.update_ref_for_test("refs/heads/b", root).ok()) throw bench::Error("cannot make refs/heads/b");
       need(xmap::record_patch(repo, a.patch, "bench", {.subject = "robot a", .agent = "robot-a"}), "record a");

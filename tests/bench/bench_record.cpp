@@ -242,7 +242,8 @@ int run(int argc, char** argv) {
   fmt::print("\n{:>4}  {:>16}  {:>18}\n", "run", "xmap record (s)", "git fast-import (s)");
   for (int r = 0; r < reps; ++r) {
     std::string xrepo = tmp / fmt::format("xmap-{}", r), grepo = tmp / fmt::format("git-{}.git", r);
-    bench::run_ok({.argv = {xmap, "init", "--agent", "bench", xrepo}});
+    // Storage alone is measured: a map without a place vocabulary, whose tree fast-import rebuilds.
+    bench::run_ok({.argv = {xmap, "init", "--vocabulary", "none", "--agent", "bench", xrepo}});
     bench::run_ok({.argv = {"git", "init", "--quiet", "--bare", grepo}});
     bench::RunResult rec = bench::run_ok({.argv = bench::xmap_argv(xmap, xrepo, {"record", "--nodes", jsonl_path})});
     bench::RunResult imp = bench::run_ok(

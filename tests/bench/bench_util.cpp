@@ -268,7 +268,7 @@ MapBuilder::MapBuilder(std::string xmap, std::string repo, std::string scratch, 
     : xmap_(std::move(xmap)), repo_(std::move(repo)), scratch_(std::move(scratch)), rng_(seed) {}
 
 void MapBuilder::init() {
-  run_ok({.argv = {xmap_, "init", "--agent", "bench", repo_}});
+  run_ok({.argv = {xmap_, "init", "--vocabulary", "none", "--agent", "bench", repo_}});
 }
 
 void MapBuilder::add_nodes(uint64_t count, uint64_t chunk, std::string_view label) {

@@ -17,6 +17,7 @@ set(XMAP_SHELL_TESTS
   t2200-hooks
   t2300-simulate
   t2400-git-merge-strategy
+  t2500-vision
 )
 foreach(t ${XMAP_SHELL_TESTS})
   add_test(NAME shell/${t} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${t}.sh)

@@ -49,15 +49,17 @@ test_expect_success 'the root commit is canonical: xmap <xmap@invalid>, time 0, 
 	test_cmp expect actual
 '
 
-test_expect_success 'the empty state holds exactly format and summary' '
+test_expect_success 'the empty state holds exactly format, summary and the vocabulary' '
 	git -C repo ls-tree HEAD >tree &&
 	sed "s/ [0-9a-f]\{40\}	/ OID	/" tree >actual &&
 	cat >expect <<-\EOF &&
 	100644 blob OID	format
 	100644 blob OID	summary
+	100644 blob OID	vocabulary
 	EOF
 	test_cmp expect actual &&
-	printf "xmap-format 1\nfanout 2\nchoice inliers\n" >expect &&
+	test "$(git -C repo rev-parse HEAD:vocabulary)" = "$XMAP_VOCABULARY_OID" &&
+	{ printf "xmap-format 1\nfanout 2\nchoice inliers\n" && format_tail; } >expect &&
 	git -C repo cat-file blob HEAD:format >actual &&
 	test_cmp expect actual &&
 	printf "nodes 0\nedges 0\ntombstones 0\nbytes 0\n" >expect &&
@@ -136,7 +138,7 @@ test_expect_success 'init accepts a directory that exists and is not a repositor
 for f in 0 1 2 3; do
 	test_expect_success "--fanout $f is written in the format file" "
 		xmap init --fanout $f fan$f >/dev/null &&
-		printf 'xmap-format 1\nfanout $f\nchoice inliers\n' >expect &&
+		{ printf 'xmap-format 1\nfanout $f\nchoice inliers\n' && format_tail; } >expect &&
 		git -C fan$f cat-file blob HEAD:format >actual &&
 		test_cmp expect actual &&
 		xmap -C fan$f fsck
@@ -188,7 +190,7 @@ test_expect_success '--choice C is written in the format file' '
 	make_nodes 1 >one.jsonl &&
 	for c in inliers appearance memory; do
 		xmap init --choice $c choice-$c >/dev/null &&
-		printf "xmap-format 1\nfanout 2\nchoice %s\n" $c >expect &&
+		{ printf "xmap-format 1\nfanout 2\nchoice %s\n" $c && format_tail; } >expect &&
 		git -C choice-$c cat-file blob HEAD:format >actual &&
 		test_cmp expect actual &&
 		xmap -C choice-$c record --nodes "$TRASH/one.jsonl" >/dev/null &&
@@ -204,7 +206,7 @@ test_expect_success 'the default choice is inliers' '
 
 test_expect_success '--choice and --fanout are written together' '
 	xmap init --fanout 0 --choice memory mem0 >/dev/null &&
-	printf "xmap-format 1\nfanout 0\nchoice memory\n" >expect &&
+	{ printf "xmap-format 1\nfanout 0\nchoice memory\n" && format_tail; } >expect &&
 	git -C mem0 cat-file blob HEAD:format >actual &&
 	test_cmp expect actual
 '

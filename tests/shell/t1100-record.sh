@@ -58,13 +58,14 @@ test_expect_success 'author and committer are AGENT <AGENT@xmap> at the pinned d
 	test_cmp expect actual
 '
 
-test_expect_success 'the state tree holds format, nodes and summary' '
+test_expect_success 'the state tree holds format, nodes, summary and the vocabulary' '
 	git -C repo cat-file -p HEAD^{tree} >tree &&
 	sed "s/ [0-9a-f]\{40\}	/ OID	/" tree >actual &&
 	cat >expect <<-\EOF &&
 	100644 blob OID	format
 	040000 tree OID	nodes
 	100644 blob OID	summary
+	100644 blob OID	vocabulary
 	EOF
 	test_cmp expect actual &&
 	git -C repo ls-tree -r --name-only HEAD nodes >paths &&

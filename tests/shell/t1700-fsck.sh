@@ -368,7 +368,7 @@ test_expect_success 'setup: a repository with matches, a supersession and path m
 	N2=$(blob_path gm HEAD $U2 nodes) &&
 	Y9=$(blob_path gm HEAD $U9 memory) &&
 	import_list gm HEAD >gm.list &&
-	test_line_count = 9 gm.list &&
+	test_line_count = 10 gm.list &&
 	bad_state gm.list &&
 	xmap -C repo fsck bad >out &&
 	test_cmp expect out

@@ -390,7 +390,7 @@ M40=$(uuid 40 d0000000) N40=$(uuid 40 e0000000)
 
 test_expect_success 'setup: two robots whose fleet chooses by path memory' '
 	xmap init --choice memory --agent robot-m m.xmap >/dev/null &&
-	printf "xmap-format 1\nfanout 2\nchoice memory\n" >expect &&
+	{ printf "xmap-format 1\nfanout 2\nchoice memory\n" && format_tail; } >expect &&
 	git -C m.xmap show main:format >actual &&
 	test_cmp expect actual &&
 	git clone --quiet --bare m.xmap n.xmap && git -C n.xmap config xmap.agent robot-n &&

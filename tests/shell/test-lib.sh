@@ -88,6 +88,18 @@ cd "$TRASH" || exit 1
 # --- the command under test ----------------------------------------------------------------
 xmap() { "$XMAP" "$@"; }
 
+# What `xmap init` adds to the format file by default: the fleet's features and the default
+# place vocabulary (built beside the binary), by its git blob id.
+XMAP_DEFAULT_VOCABULARY=$(dirname "$XMAP")/share/xmap/default.xvoc
+if ! test -f "$XMAP_DEFAULT_VOCABULARY"; then
+	echo "error: the default vocabulary '$XMAP_DEFAULT_VOCABULARY' is missing (build the default_vocabulary target)" >&2
+	exit 1
+fi
+XMAP_VOCABULARY_OID=$(git hash-object "$XMAP_DEFAULT_VOCABULARY")
+format_tail() {
+	printf "features orb features=1000 scale=1.2 levels=8 fast=12 edge=19\nvocabulary %s\n" "$XMAP_VOCABULARY_OID"
+}
+
 # --- bookkeeping --------------------------------------------------------------------------
 test_count=0
 test_success=0

@@ -42,7 +42,7 @@ void expect_near(const Pose& a, const Pose& b) {
 // c, poses composed through the chain, and agree with the robots' world poses.
 TEST(LiveMap, ReattachesEdgesThroughASupersessionChain) {
   testing::TempDir d;
-  auto repo = std::move(Repository::init(d.path() + "/r", InitOptions{Format{1, 2, Choice::inliers}, ""}).value());
+  auto repo = std::move(Repository::init(d.path() + "/r", InitOptions{Format{1, 2, Choice::inliers, {}, {}}, {}, ""}).value());
   repo.set_durable(false);
   std::mt19937_64 rng(3);
   const Uuid a = id_of(1), b = id_of(2), c = id_of(3), x = id_of(4), dn = id_of(5);

@@ -18,7 +18,7 @@ namespace {
 class Fleet {
  public:
   Fleet(const std::string& path, size_t robots, Choice choice = Choice::inliers)
-      : repo_(std::move(Repository::init(path, InitOptions{Format{1, 2, choice}, ""}).value())) {
+      : repo_(std::move(Repository::init(path, InitOptions{Format{1, 2, choice, {}, {}}, {}, ""}).value())) {
     repo_.set_durable(false);
     Oid root = *repo_.head();
     for (size_t r = 0; r < robots; ++r) {

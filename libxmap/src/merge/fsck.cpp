@@ -70,7 +70,7 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
   const Format& format = repo.format();
 
   XMAP_ASSIGN(auto root, repo.list_tree(state));
-  std::optional<Oid> format_blob, summary_blob;
+  std::optional<Oid> format_blob, summary_blob, vocabulary_blob;
   std::map<EntryKind, Oid> dirs;
   for (const auto& e : root) {
     auto expect = [&](uint32_t mode, std::optional<Oid>& slot) {
@@ -79,6 +79,7 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
     };
     if (e.name == "format") expect(kBlob, format_blob);
     else if (e.name == "summary") expect(kBlob, summary_blob);
+    else if (e.name == "vocabulary") expect(kBlob, vocabulary_blob);
     else if (auto kind = entry_kind_of_dir(e.name)) {
       std::optional<Oid> slot;
       expect(kTree, slot);
@@ -93,6 +94,10 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
     if (!f.ok()) check.problem("bad-format", "format", f.status().message());
     else if (!(*f == format)) check.problem("bad-format", "format", "differs from the repository's format");
   }
+  if (vocabulary_blob != format.vocabulary)
+    check.problem("bad-vocabulary", "vocabulary",
+                  format.vocabulary ? (vocabulary_blob ? "is not the vocabulary the format names" : "missing")
+                                    : "present, but the format names no vocabulary");
   std::optional<Summary> stored;
   if (!summary_blob) {
     check.problem("bad-summary", "summary", "missing");

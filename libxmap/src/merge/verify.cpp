@@ -208,7 +208,7 @@ Status verify_commit(const Repository& view, const Oid& commit, const Format& ou
   Verifier v(view, commit, trusted, verified, limits);
   const Oid& state = info.tree;
   XMAP_ASSIGN(auto root, view.list_tree(state));
-  std::optional<Oid> format_blob, summary_blob;
+  std::optional<Oid> format_blob, summary_blob, vocabulary_blob;
   std::map<EntryKind, Oid> dirs;
   for (size_t i = 0; i < root.size(); ++i) {
     const auto& e = root[i];
@@ -220,6 +220,7 @@ Status verify_commit(const Repository& view, const Oid& commit, const Format& ou
     };
     if (e.name == "format") XMAP_TRY(want(kBlob, format_blob));
     else if (e.name == "summary") XMAP_TRY(want(kBlob, summary_blob));
+    else if (e.name == "vocabulary") XMAP_TRY(want(kBlob, vocabulary_blob));
     else if (auto kind = entry_kind_of_dir(e.name)) {
       std::optional<Oid> slot;
       XMAP_TRY(want(kTree, slot));
@@ -230,7 +231,22 @@ Status verify_commit(const Repository& view, const Oid& commit, const Format& ou
   XMAP_ASSIGN(size_t fsize, view.object_size(*format_blob));
   if (fsize > 4096) return v.fail("format", *format_blob, "oversized format file");
   XMAP_ASSIGN(std::string format_text, view.read_blob(*format_blob));
-  if (format_text != ours.serialize()) return v.fail("format", *format_blob, "another format than this repository's");
+  if (format_text != ours.serialize()) {
+    // Name what differs: a fleet shares its vocabulary and features, and a map made with
+    // another cannot be compared with ours.
+    auto theirs = Format::parse(format_text);
+    if (theirs.ok() && theirs->vocabulary != ours.vocabulary)
+      return v.fail("format", *format_blob,
+                    fmt::format("made with another place vocabulary ({} here, {} there): maps made with different "
+                                "vocabularies cannot be merged",
+                                ours.vocabulary ? ours.vocabulary->short_hex() : "none",
+                                theirs->vocabulary ? theirs->vocabulary->short_hex() : "none"));
+    if (theirs.ok() && theirs->features != ours.features)
+      return v.fail("format", *format_blob,
+                    fmt::format("made with other features ('{}' here, '{}' there)", ours.features, theirs->features));
+    return v.fail("format", *format_blob, "another format than this repository's");
+  }
+  if (vocabulary_blob != ours.vocabulary) return v.fail("vocabulary", state, "the state does not hold the vocabulary its format names");
   for (const auto& [kind, tree] : dirs) XMAP_TRY(v.tree(tree, ours.fanout, kind, std::string(entry_dir(kind)) + "/"));
 
   // What the commit changed against its first parent (or all of it): O(change).

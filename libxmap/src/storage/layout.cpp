@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <charconv>
 
 #include "xmap/hex.h"
@@ -46,7 +47,10 @@ std::optional<EntryKind> entry_kind_of_dir(std::string_view name) {
 }
 
 std::string Format::serialize() const {
-  return fmt::format("xmap-format {}\nfanout {}\nchoice {}\n", version, fanout, choice_name(choice));
+  std::string s = fmt::format("xmap-format {}\nfanout {}\nchoice {}\n", version, fanout, choice_name(choice));
+  if (!features.empty()) s += fmt::format("features {}\n", features);
+  if (vocabulary) s += fmt::format("vocabulary {}\n", vocabulary->hex());
+  return s;
 }
 
 namespace {
@@ -77,8 +81,30 @@ Result<Format> Format::parse(std::string_view text) {
   text.remove_prefix(7);
   size_t nl = text.find('\n');
   std::optional<Choice> choice = nl == std::string_view::npos ? std::nullopt : parse_choice(text.substr(0, nl));
-  if (!choice || nl + 1 != text.size()) return Error(Code::corruption, "malformed xmap format file");
-  return Format{static_cast<int>(version), static_cast<int>(fanout), *choice};
+  if (!choice) return Error(Code::corruption, "malformed xmap format file");
+  text.remove_prefix(nl + 1);
+  Format f{static_cast<int>(version), static_cast<int>(fanout), *choice, {}, {}};
+  // Optional lines, in this order: features (printable ASCII), vocabulary (an object id).
+  auto optional_line = [&](std::string_view key) -> std::optional<std::string_view> {
+    if (text.substr(0, key.size()) != key || text.size() <= key.size() || text[key.size()] != ' ') return std::nullopt;
+    size_t end = text.find('\n');
+    if (end == std::string_view::npos) return std::nullopt;
+    std::string_view value = text.substr(key.size() + 1, end - key.size() - 1);
+    text.remove_prefix(end + 1);
+    return value;
+  };
+  if (auto v = optional_line("features")) {
+    if (v->empty() || v->size() > 200 ||
+        std::any_of(v->begin(), v->end(), [](char c) { return c < 0x20 || c > 0x7e; }))
+      return Error(Code::corruption, "malformed features line in the xmap format file");
+    f.features = std::string(*v);
+  }
+  if (auto v = optional_line("vocabulary")) {
+    f.vocabulary = Oid::parse(*v);
+    if (!f.vocabulary || v->size() != 40) return Error(Code::corruption, "malformed vocabulary line in the xmap format file");
+  }
+  if (!text.empty()) return Error(Code::corruption, "malformed xmap format file");
+  return f;
 }
 
 std::string Summary::serialize() const {

@@ -107,6 +107,11 @@ Repository::~Repository() = default;
 const Format& Repository::format() const { return impl_->format; }
 std::string Repository::git_dir() const { return impl_->git_dir; }
 
+Result<std::string> Repository::vocabulary() const {
+  if (!impl_->format.vocabulary) return Error(Code::not_found, "the repository's format names no vocabulary");
+  return read_blob(*impl_->format.vocabulary);
+}
+
 Result<Repository> Repository::init(const std::string& path, const InitOptions& options) {
   git::ensure_init();
   if (options.format.fanout < 0 || options.format.fanout > 3)
@@ -130,9 +135,15 @@ Result<Repository> Repository::init(const std::string& path, const InitOptions& 
 
   // The canonical root: the same bytes, so the same commit id, on every robot.
   PackWriter pack(repo.git_dir() + "objects/pack", true, [](const Oid&) { return false; });
+  Format format = options.format;
+  std::optional<Oid> vocabulary;
+  if (!options.vocabulary.empty()) vocabulary = pack.add(ObjectType::blob, options.vocabulary);
+  format.vocabulary = vocabulary;
+  repo.impl_->format = format;
   std::vector<TreeEntry> root{
-      {"format", 0100644, pack.add(ObjectType::blob, options.format.serialize())},
+      {"format", 0100644, pack.add(ObjectType::blob, format.serialize())},
       {"summary", 0100644, pack.add(ObjectType::blob, Summary{}.serialize())}};
+  if (vocabulary) root.push_back({"vocabulary", 0100644, *vocabulary});
   Oid tree = pack.add(ObjectType::tree, serialize_tree(root));
   Oid commit = pack.add(ObjectType::commit, commit_object(tree, {}, kRootSignature, kRootSignature, "init\n"));
   XMAP_TRY(pack.finish());

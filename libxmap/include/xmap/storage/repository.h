@@ -37,6 +37,11 @@ struct Format {
   int version = 1;
   int fanout = 2;  // directory levels above each node blob, 0..3
   Choice choice = Choice::inliers;
+  // The localiser's, when the fleet has one: the feature extractor and its parameters
+  // ("orb features=1000 ..."), and the git blob id of the place vocabulary, which the state
+  // tree holds at `vocabulary`. A fleet shares both; maps made with others do not merge.
+  std::string features;
+  std::optional<Oid> vocabulary;
   std::string serialize() const;
   static Result<Format> parse(std::string_view text);
   bool operator==(const Format&) const = default;
@@ -85,6 +90,8 @@ struct StateEdit {
 
 struct InitOptions {
   Format format;
+  // The vocabulary file's bytes, stored in the root state; format.vocabulary is set from them.
+  std::string vocabulary;
   std::string agent;  // stored as xmap.agent when non-empty
 };
 
@@ -134,6 +141,8 @@ class Repository {
   ~Repository();
 
   const Format& format() const;
+  // The bytes of the fleet's place vocabulary (Code::not_found when the format names none).
+  Result<std::string> vocabulary() const;
   // The git directory (the repository itself when bare).
   std::string git_dir() const;
 

@@ -1,0 +1,455 @@
+// The localiser on the street world (issue 4's figures), in one run:
+//   ebn    a street driven F times under changing conditions by Experience-Based Navigation:
+//          success rate against the map as it stood, nodes added, false localisations
+//          (pose > 2 m / 10° from ground truth); never-seen places (another street, vtest.avi)
+//   speed  end to end (extract + query + verify) at 640x480, 1000 ORB features, pipelined on
+//          every core: frames per second and milliseconds per stage (target >= 64 fps)
+//   scale  localisation time against a map of N1 nodes and of N2 nodes (target t2/t1 <= 2)
+//   merge  Γ_M with this localiser on two robots' forays of one street: precision and recall
+//          of its pairs against ground truth, and the merged map against either robot's alone
+// Usage: bench_localise [FORAYS [N1 [N2]]] [--keep]; defaults 10 1000 20000. Prints PASS/FAIL.
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <thread>
+
+#include <fmt/format.h>
+#include <opencv2/core.hpp>
+
+#include "bench_util.h"
+#include "xmap/merge/merge.h"
+#include "xmap/model/codec.h"
+#include "xmap/storage/patch.h"
+#include "xmap/vision/ebn.h"
+#include "xmap/vision/frames.h"
+#include "xmap/vision/localiser.h"
+#include "xmap/vision/pipeline.h"
+#include "xmap/world/world.h"
+
+namespace {
+
+using namespace xmap;
+using namespace xmap::vision;
+using bench::Clock;
+using bench::since;
+
+template <typename T>
+T need(Result<T> r, const char* what) {
+  if (!r.ok()) throw bench::Error(fmt::format("{}: {}", what, r.status().message()));
+  return std::move(r).value();
+}
+
+std::shared_ptr<const Vocabulary> load_vocabulary() {
+  std::ifstream in(XMAP_DEFAULT_VOCABULARY, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return std::make_shared<Vocabulary>(need(Vocabulary::parse(bytes), "default vocabulary " XMAP_DEFAULT_VOCABULARY));
+}
+
+Intrinsics camera_of(const world::Camera& c) {
+  Intrinsics k;
+  k.fx = c.fx;
+  k.fy = c.fy;
+  k.cx = c.cx;
+  k.cy = c.cy;
+  k.width = c.width;
+  k.height = c.height;
+  k.calibrated = true;
+  return k;
+}
+
+struct Frame {
+  View view;
+  Pose truth;  // world_from_camera
+  Pose odometry;
+  std::string product;
+};
+
+unsigned cores() { return std::max(1u, std::thread::hardware_concurrency()); }
+
+// Renders and extracts a foray's frames on every core.
+std::vector<Frame> make_frames(const world::World& w, const world::Renderer& r, const Localiser& loc,
+                               const world::ForayOptions& o, double* render_s = nullptr, double* extract_s = nullptr) {
+  world::Foray f = need(world::plan_foray(w, o), "plan_foray");
+  std::vector<Frame> out(f.frames.size());
+  std::atomic<size_t> next{0};
+  std::atomic<int64_t> rns{0}, ens{0};
+  Intrinsics k = camera_of(r.camera());
+  auto work = [&] {
+    for (size_t i; (i = next++) < out.size();) {
+      auto t0 = Clock::now();
+      cv::Mat depth;
+      cv::Mat g = r.render(f, i, &depth);
+      auto t1 = Clock::now();
+      out[i].view = loc.make_view(g, k, &depth, nullptr);
+      auto t2 = Clock::now();
+      rns += std::chrono::duration_cast<std::chrono::nanoseconds>(t1 - t0).count();
+      ens += std::chrono::duration_cast<std::chrono::nanoseconds>(t2 - t1).count();
+      out[i].truth = f.frames[i].world_from_camera;
+      out[i].odometry = f.frames[i].odometry;
+      out[i].product = f.frames[i].product;
+    }
+  };
+  std::vector<std::thread> pool;
+  for (unsigned c = 0; c < cores(); ++c) pool.emplace_back(work);
+  for (auto& t : pool) t.join();
+  if (render_s) *render_s += double(rns) * 1e-9;
+  if (extract_s) *extract_s += double(ens) * 1e-9;
+  return out;
+}
+
+void set_truth(Node& n, const Pose& p) {
+  n.quality["truth_tx"] = p.translation.x();
+  n.quality["truth_ty"] = p.translation.y();
+  n.quality["truth_tz"] = p.translation.z();
+  n.quality["truth_qw"] = p.rotation.w();
+  n.quality["truth_qx"] = p.rotation.x();
+  n.quality["truth_qy"] = p.rotation.y();
+  n.quality["truth_qz"] = p.rotation.z();
+}
+
+Pose truth_of(const Node& n) {
+  Pose p;
+  p.translation = {n.quality.at("truth_tx"), n.quality.at("truth_ty"), n.quality.at("truth_tz")};
+  p.rotation = Eigen::Quaterniond(n.quality.at("truth_qw"), n.quality.at("truth_qx"), n.quality.at("truth_qy"),
+                                  n.quality.at("truth_qz"));
+  return p;
+}
+
+bool pose_ok(const Pose& est, const Pose& truth) {
+  double m = (est.translation - truth.translation).norm();
+  double deg = est.rotation.angularDistance(truth.rotation) * 180 / M_PI;
+  return m <= 2.0 && deg <= 10.0;
+}
+
+struct ForayResult {
+  size_t frames = 0, localised = 0, judged = 0, false_loc = 0, added = 0;
+  std::vector<Node> nodes;
+};
+
+// One foray by EBN against `map` (nodes by id for ground truth). New nodes come back canonical.
+ForayResult drive(const Localiser& map, const std::map<Uuid, Node>& known, const std::vector<Frame>& frames,
+                  const std::string& agent, uint64_t seed, bool record) {
+  ExperienceOptions eo;
+  eo.agent = agent;
+  eo.seed = seed;
+  eo.record = record;
+  Foray foray(map, eo);
+  ForayResult r;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    ForayFrame f;
+    f.view = frames[i].view;
+    f.name = fmt::format("{:06}", i);
+    if (i) f.odometry = frames[i].odometry;
+    f.product = frames[i].product;
+    f.time = double(i);
+    Node holder;
+    set_truth(holder, frames[i].truth);
+    f.quality = holder.quality;
+    FrameOutcome o = foray.step(std::move(f));
+    ++r.frames;
+    if (o.localisation.ok) {
+      ++r.localised;
+      auto it = known.find(o.localisation.node);
+      if (it != known.end()) {
+        ++r.judged;
+        r.false_loc += !pose_ok(compose(truth_of(it->second), o.localisation.pose), frames[i].truth);
+      }
+    }
+  }
+  for (auto& ins : foray.patch().inserts) {
+    Node n = ins.node;
+    if (!canonicalize(n).ok()) throw bench::Error("a recorded node is not canonical");
+    r.nodes.push_back(std::move(n));
+  }
+  r.added = r.nodes.size();
+  return r;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    bench::Args args = bench::parse_args(argc, argv, "bench_localise [FORAYS [N1 [N2]]] [--keep]", 3);
+    const size_t forays = args.size(0, 10), n1 = args.size(1, 1000), n2 = args.size(2, 20000);
+    bool pass = true;
+    auto vocab = load_vocabulary();
+    auto t0 = Clock::now();
+    world::World w = need(world::World::make({}), "world make");
+    world::Renderer renderer(w);
+    Localiser map(vocab, FeatureParams{}, LocaliserParams{});
+    std::map<Uuid, Node> known;
+    fmt::print("world: {} streets, made in {:.1f} s\n", w.streets().size(), since(t0));
+
+    // ---- ebn
+    const std::string street = "ST-ANNES";
+    const char* conditions[] = {"day", "dusk", "night", "rain", "fog", "day", "dusk", "night", "rain", "fog"};
+    fmt::print("\n## EBN on {}: {} forays, conditions repeating after 5\n", street, forays);
+    fmt::print("foray condition  frames localised success added map  false/judged\n");
+    size_t all_frames = 0, all_judged = 0, all_false = 0;
+    std::vector<double> success, sizes;
+    double render_s = 0, extract_s = 0;
+    for (size_t k = 0; k < forays; ++k) {
+      world::ForayOptions o;
+      o.street = street;
+      o.condition = conditions[k % 10];
+      o.seed = 100 + k;
+      auto frames = make_frames(w, renderer, map, o, &render_s, &extract_s);
+      ForayResult r = drive(map, known, frames, "robot", 1000 + k, true);
+      for (const Node& n : r.nodes) {
+        map.add(n);
+        known.emplace(n.id, n);
+      }
+      all_frames += r.frames;
+      all_judged += r.judged;
+      all_false += r.false_loc;
+      success.push_back(double(r.localised) / double(r.frames));
+      sizes.push_back(double(map.size()));
+      fmt::print("{:5} {:9} {:6} {:9} {:6.1f}% {:5} {:4} {}/{}\n", k + 1, o.condition, r.frames, r.localised,
+                 100 * success.back(), r.added, map.size(), r.false_loc, r.judged);
+    }
+    double fl = all_frames ? double(all_false) / double(all_frames) : 0;
+    fmt::print("false localisations: {} of {} frames ({:.3f}%), target < 0.1%\n", all_false, all_frames, 100 * fl);
+    pass &= fl < 0.001;
+    if (forays >= 10) {
+      bool rises = success[9] > success[0] && success[5] >= success[0];
+      bool stops = sizes[9] - sizes[8] <= 0.25 * (sizes[4] - sizes[3] + 1) + 1 || sizes[9] - sizes[8] < sizes[1] - sizes[0];
+      fmt::print("success rises with forays: {} ({:.1f}% first, {:.1f}% last); map growth second lap vs first: "
+                 "{} vs {} nodes\n",
+                 rises ? "yes" : "no", 100 * success[0], 100 * success[9], sizes[9] - sizes[4], sizes[4]);
+      pass &= rises && stops;
+    }
+    {
+      std::ofstream csv("bench_localise_ebn.csv");
+      csv << "foray,condition,success,map_nodes\n";
+      for (size_t k = 0; k < success.size(); ++k)
+        csv << k + 1 << "," << conditions[k % 10] << "," << success[k] << "," << sizes[k] << "\n";
+      fmt::print("wrote bench_localise_ebn.csv\n");
+    }
+    // Never-seen places: another street, and the pedestrians of vtest.avi.
+    {
+      world::ForayOptions o;
+      o.street = "BEVINGTON";
+      o.condition = "day";
+      o.seed = 7;
+      auto frames = make_frames(w, renderer, map, o);
+      ForayResult r = drive(map, known, frames, "stranger", 1, false);
+      size_t vt = 0, vt_loc = 0;
+      auto src = need(open_frames("/usr/share/doc/opencv-doc/examples/data/vtest.avi"), "vtest.avi (opencv-doc)");
+      cv::Mat g;
+      std::string name;
+      for (size_t i = 0;; ++i) {
+        bool more = need(src->next(&g, &name), "vtest.avi");
+        if (!more) break;
+        if (i % 4) continue;
+        ++vt;
+        vt_loc += map.localise(map.make_view(g, Intrinsics::guess(g.cols, g.rows), nullptr, nullptr)).ok;
+      }
+      fmt::print("never seen: BEVINGTON {} of {} frames localised, vtest.avi {} of {}; target 0\n", r.localised,
+                 r.frames, vt_loc, vt);
+      pass &= r.localised == 0 && vt_loc == 0;
+    }
+    fmt::print("render {:.2f} ms/frame, extract {:.2f} ms/frame (one core each)\n",
+               1e3 * render_s / double(all_frames), 1e3 * extract_s / double(all_frames));
+
+    // ---- speed: pre-rendered frames, then extract + query + verify pipelined on every core
+    {
+      world::ForayOptions o;
+      o.street = street;
+      o.condition = "overcast";
+      o.seed = 4242;
+      world::Foray f = need(world::plan_foray(w, o), "plan");
+      std::vector<cv::Mat> imgs;
+      for (int lap = 0; lap < 2; ++lap)
+        for (size_t i = 0; i < f.frames.size(); ++i) imgs.push_back(renderer.render(f, i));
+      Intrinsics k = camera_of(renderer.camera());
+      std::atomic<int64_t> ext{0};
+      double query = 0, verify_ms = 0;
+      size_t ok = 0;
+      auto t1 = Clock::now();
+      std::function<std::optional<View>(size_t)> make = [&](size_t i) -> std::optional<View> {
+        auto a = Clock::now();
+        View v = map.make_view(imgs[i], k, nullptr, nullptr);
+        ext += std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - a).count();
+        return v;
+      };
+      std::function<bool(size_t, View&&)> consume = [&](size_t, View&& v) {
+        Localisation l = map.localise(v);
+        query += l.timing.query_ms;
+        verify_ms += l.timing.verify_ms;
+        ok += l.ok;
+        return true;
+      };
+      pipeline<View>(imgs.size(), cores(), 2 * cores(), make, consume);
+      double wall = since(t1);
+      double fps = double(imgs.size()) / wall;
+      fmt::print("\n## speed: {} frames 640x480, 1000 ORB features, {} cores (no depth: 2D-2D verification)\n",
+                 imgs.size(), cores());
+      fmt::print("extract {:.2f} ms, query {:.2f} ms, verify {:.2f} ms per frame; localised {}\n",
+                 1e-6 * double(ext) / double(imgs.size()), query / double(imgs.size()), verify_ms / double(imgs.size()),
+                 ok);
+      fmt::print("end to end: {:.1f} frames/s (target >= 64)\n", fps);
+      pass &= fps >= 64;
+    }
+
+    // ---- scale: the same queries against N1 and N2 nodes
+    {
+      fmt::print("\n## scale: localisation time against {} and {} nodes\n", n1, n2);
+      std::vector<Node> pool;
+      for (const auto& [id, n] : known) pool.push_back(n);
+      // Distractors: frames of every other street, until the bigger map is full.
+      uint64_t seed = 1;
+      auto t2 = Clock::now();
+      std::mt19937_64 ids(99);
+      while (pool.size() < n2) {
+        for (const auto& s : w.streets()) {
+          if (s.name == street || pool.size() >= n2) continue;
+          world::ForayOptions o;
+          o.street = s.name;
+          o.condition = conditions[seed % 10];
+          o.seed = 5000 + seed++;
+          o.spacing = 0.5;
+          o.frames = std::min<size_t>(n2 - pool.size(), 2000);
+          for (Frame& fr : make_frames(w, renderer, map, o)) {
+            Node n;
+            n.id = Uuid::random(ids);
+            n.descriptors = to_descriptors(fr.view.features);
+            n.keypoints = fr.view.features.keypoints;
+            set_node_intrinsics(n, camera_of(renderer.camera()));
+            pool.push_back(std::move(n));
+            if (pool.size() >= n2) break;
+          }
+        }
+      }
+      fmt::print("built {} nodes in {:.0f} s\n", pool.size(), since(t2));
+      Localiser small(vocab, FeatureParams{}, LocaliserParams{}), big(vocab, FeatureParams{}, LocaliserParams{});
+      for (size_t i = 0; i < pool.size(); ++i) {
+        if (i < n1) small.add(pool[i]);
+        big.add(pool[i]);
+      }
+      world::ForayOptions o;
+      o.street = street;
+      o.condition = "dusk";
+      o.seed = 777;
+      auto queries = make_frames(w, renderer, map, o);
+      auto time_on = [&](const Localiser& l, size_t* ok) {
+        auto t = Clock::now();
+        for (const Frame& q : queries) *ok += l.localise(q.view).ok;
+        return since(t) / double(queries.size());
+      };
+      size_t ok1 = 0, ok2 = 0;
+      time_on(small, &ok1);  // warm
+      ok1 = 0;
+      double s1 = time_on(small, &ok1), s2 = time_on(big, &ok2);
+      double ratio = s2 / s1;
+      fmt::print("{} nodes: {:.2f} ms a query ({} of {} localised)\n", small.size(), 1e3 * s1, ok1, queries.size());
+      fmt::print("{} nodes: {:.2f} ms a query ({} of {} localised)\n", big.size(), 1e3 * s2, ok2, queries.size());
+      fmt::print("ratio: {:.2f} (target <= 2)\n", ratio);
+      pass &= ratio <= 2.0;
+    }
+
+    // ---- merge: two robots, one street, Γ_M with this localiser
+    {
+      fmt::print("\n## merge: two robots' forays of {} under Γ_M with the localiser\n", street);
+      Localiser none(vocab, FeatureParams{}, LocaliserParams{});
+      std::map<Uuid, Node> nobody;
+      world::ForayOptions oa, ob, oc;
+      oa.street = ob.street = oc.street = street;
+      oa.condition = "day";
+      oa.seed = 11;
+      ob.condition = "dusk";
+      ob.seed = 12;
+      oc.condition = "overcast";
+      oc.seed = 13;
+      ForayResult a = drive(none, nobody, make_frames(w, renderer, none, oa), "robot-a", 21, true);
+      ForayResult b = drive(none, nobody, make_frames(w, renderer, none, ob), "robot-b", 22, true);
+      auto matcher = make_localiser_matcher(vocab);
+      MatcherStats st;
+      auto pairs = need(matcher->match(a.nodes, b.nodes, &st), "match");
+      size_t correct = 0;
+      for (const MatchPair& m : pairs) {
+        const Node &na = a.nodes[m.a], &nb = b.nodes[m.b];
+        const Node& small_n = na.id < nb.id ? na : nb;
+        const Node& great_n = na.id < nb.id ? nb : na;
+        correct += pose_ok(compose(truth_of(small_n), m.pose), truth_of(great_n));
+      }
+      // Pairs ground truth says show one place: within 2 m and 10° (the localiser's own
+      // tolerance), so that both nodes see mostly the same facades.
+      size_t truth_pairs = 0, found = 0;
+      for (size_t i = 0; i < a.nodes.size(); ++i)
+        for (size_t j = 0; j < b.nodes.size(); ++j) {
+          if (!pose_ok(truth_of(a.nodes[i]), truth_of(b.nodes[j]))) continue;
+          ++truth_pairs;
+          for (const MatchPair& m : pairs) found += m.a == i && m.b == j;
+        }
+      double precision = pairs.empty() ? 1.0 : double(correct) / double(pairs.size());
+      double recall = truth_pairs ? double(found) / double(truth_pairs) : 1.0;
+      fmt::print("robot a {} nodes, robot b {} nodes; {} candidates, {} pairs accepted, {} correct\n", a.nodes.size(),
+                 b.nodes.size(), st.candidates, pairs.size(), correct);
+      fmt::print("precision {:.1f}% (target >= 99%), recall {:.1f}% of {} pairs within 2 m / 10 degrees\n",
+                 100 * precision, 100 * recall, truth_pairs);
+      pass &= precision >= 0.99;
+
+      // The merged map, made by the real merge in a scratch repository.
+      bench::TempDir tmp(args.keep);
+      InitOptions io;
+      std::ifstream vin(XMAP_DEFAULT_VOCABULARY, std::ios::binary);
+      io.vocabulary.assign((std::istreambuf_iterator<char>(vin)), std::istreambuf_iterator<char>());
+      io.format.features = FeatureParams{}.serialize();
+      Repository repo = need(Repository::init(tmp / "r", io), "init");
+      repo.set_durable(false);
+      Oid root = need(repo.head(), "head");
+      auto record = [&](const std::string& ref, const std::vector<Node>& nodes) {
+        if (Status rs = repo.update_ref_for_test(ref, root); !rs.ok()) throw bench::Error(rs.message());
+        repo.use_branch(ref);
+        PatchInput p;
+        size_t line = 1;
+        for (const Node& n : nodes) p.inserts.push_back({n, line++});
+        PatchOptions po;
+        po.agent = ref.substr(11);
+        po.time = 1;
+        need(record_patch(repo, p, "bench", po), "record");
+      };
+      record("refs/heads/robot-a", a.nodes);
+      record("refs/heads/robot-b", b.nodes);
+      Oid theirs = need(repo.head(), "head b");
+      repo.use_branch("refs/heads/robot-a");
+      MergeOptions mo;
+      mo.matcher = matcher.get();
+      mo.commit.agent = "robot-a";
+      mo.commit.time = 2;
+      MergeResult mr = need(merge_into_head(repo, theirs, mo), "merge");
+      Oid state = need(repo.read_commit(need(repo.head(), "head")), "commit").tree;
+      Localiser la(vocab, FeatureParams{}, LocaliserParams{}), lb(vocab, FeatureParams{}, LocaliserParams{}),
+          lm(vocab, FeatureParams{}, LocaliserParams{});
+      for (const Node& n : a.nodes) la.add(n);
+      for (const Node& n : b.nodes) lb.add(n);
+      size_t live = 0;
+      Status s = repo.for_each(state, EntryKind::node, [&](const Uuid&, const Oid& blob) -> Status {
+        XMAP_ASSIGN(Node n, repo.read_node(blob));
+        lm.add(n);
+        ++live;
+        return Status::Ok();
+      });
+      if (!s.ok()) throw bench::Error(s.message());
+      auto next = make_frames(w, renderer, none, oc);
+      auto rate = [&](const Localiser& l) {
+        size_t ok = 0;
+        for (const Frame& f : next) ok += l.localise(f.view).ok;
+        return double(ok) / double(next.size());
+      };
+      double ra = rate(la), rb = rate(lb), rm = rate(lm);
+      fmt::print("merged: {} live nodes ({} superseded); the next foray ({}) localises {:.1f}% against a, {:.1f}% "
+                 "against b, {:.1f}% against the merge\n",
+                 live, mr.stats.superseded, oc.condition, 100 * ra, 100 * rb, 100 * rm);
+      pass &= rm >= std::max(ra, rb);
+    }
+    fmt::print("\n{}\n", pass ? "PASS" : "FAIL");
+    return pass ? bench::kExitPass : bench::kExitFail;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_localise: %s\n", e.what());
+    return bench::kExitError;
+  }
+}
