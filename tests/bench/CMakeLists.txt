@@ -25,7 +25,11 @@ set_tests_properties(bench-smoke PROPERTIES TIMEOUT 60 ENVIRONMENT "XMAP=$<TARGE
 
 # The localiser on the street world: EBN, false localisations, speed, scale, Γ_M (issue 4).
 add_executable(bench_localise bench_localise.cpp)
-target_link_libraries(bench_localise PRIVATE xmap_bench_util xmap xmap_warnings)
+target_link_libraries(bench_localise PRIVATE xmap_bench_util xmap xmap_cli xmap_warnings)
 target_compile_definitions(bench_localise PRIVATE
   XMAP_DEFAULT_VOCABULARY="${CMAKE_BINARY_DIR}/share/xmap/default.xvoc")
 add_dependencies(bench_localise default_vocabulary)
+# At a tiny size, so that it keeps building and running (a missed target, exit 1, is accepted).
+add_test(NAME bench-localise-smoke
+  COMMAND bash -c "\"$0\" 2 100 300; rc=$?; test $rc -le 1" $<TARGET_FILE:bench_localise>)
+set_tests_properties(bench-localise-smoke PROPERTIES TIMEOUT 600)

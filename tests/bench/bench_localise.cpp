@@ -20,6 +20,7 @@
 #include <opencv2/core.hpp>
 
 #include "bench_util.h"
+#include "plot.h"
 #include "xmap/merge/merge.h"
 #include "xmap/model/codec.h"
 #include "xmap/storage/patch.h"
@@ -155,7 +156,14 @@ ForayResult drive(const Localiser& map, const std::map<Uuid, Node>& known, const
       auto it = known.find(o.localisation.node);
       if (it != known.end()) {
         ++r.judged;
-        r.false_loc += !pose_ok(compose(truth_of(it->second), o.localisation.pose), frames[i].truth);
+        Pose est = compose(truth_of(it->second), o.localisation.pose);
+        if (!pose_ok(est, frames[i].truth)) {
+          ++r.false_loc;
+          fmt::print("  false: frame {} inliers {} offset {:.1f} m, {:.1f} m / {:.1f} deg off\n", i,
+                     o.localisation.inliers, o.localisation.pose.translation.norm(),
+                     (est.translation - frames[i].truth.translation).norm(),
+                     est.rotation.angularDistance(frames[i].truth.rotation) * 180 / M_PI);
+        }
       }
     }
   }
@@ -227,6 +235,29 @@ int main(int argc, char** argv) {
       for (size_t k = 0; k < success.size(); ++k)
         csv << k + 1 << "," << conditions[k % 10] << "," << success[k] << "," << sizes[k] << "\n";
       fmt::print("wrote bench_localise_ebn.csv\n");
+      // The figure: success rate against the map as it stood, and the map's size, by foray.
+      xmap::cli::Context ctx;
+      auto gp = xmap::cli::find_gnuplot(ctx);
+      if (!gp.ok()) throw bench::Error(gp.status().message());
+      xmap::cli::Plot plot;
+      plot.title = fmt::format("EBN on {}: {} forays, conditions {} repeating", street, forays,
+                               "day dusk night rain fog");
+      plot.x.label = "foray";
+      plot.y.label = "localised frames (%), map nodes";
+      plot.y.min = 0;
+      xmap::cli::PlotSeries rate{"localised against the map as it stood (%)", xmap::cli::PlotKind::linespoints, {}, {}, {}, ""};
+      xmap::cli::PlotSeries size{"map nodes", xmap::cli::PlotKind::linespoints, {}, {}, {}, ""};
+      for (size_t k = 0; k < success.size(); ++k) {
+        rate.x.push_back(double(k + 1));
+        rate.y.push_back(100 * success[k]);
+        size.x.push_back(double(k + 1));
+        size.y.push_back(sizes[k]);
+      }
+      plot.series = {rate, size};
+      plot.key = "bottom right";
+      if (Status ps = xmap::cli::render_png(*gp, plot, "bench_localise_ebn.png"); !ps.ok())
+        throw bench::Error(ps.message());
+      fmt::print("wrote bench_localise_ebn.png\n");
     }
     // Never-seen places: another street, and the pedestrians of vtest.avi.
     {
@@ -285,7 +316,7 @@ int main(int argc, char** argv) {
       pipeline<View>(imgs.size(), cores(), 2 * cores(), make, consume);
       double wall = since(t1);
       double fps = double(imgs.size()) / wall;
-      fmt::print("\n## speed: {} frames 640x480, 1000 ORB features, {} cores (no depth: 2D-2D verification)\n",
+      fmt::print("\n## speed: {} frames 640x480, 1000 ORB features, {} cores (queries without depth, PnP on the map's landmarks)\n",
                  imgs.size(), cores());
       fmt::print("extract {:.2f} ms, query {:.2f} ms, verify {:.2f} ms per frame; localised {}\n",
                  1e-6 * double(ext) / double(imgs.size()), query / double(imgs.size()), verify_ms / double(imgs.size()),
@@ -334,15 +365,27 @@ int main(int argc, char** argv) {
       o.condition = "dusk";
       o.seed = 777;
       auto queries = make_frames(w, renderer, map, o);
+      double qms = 0, vms = 0;
       auto time_on = [&](const Localiser& l, size_t* ok) {
+        qms = vms = 0;
         auto t = Clock::now();
-        for (const Frame& q : queries) *ok += l.localise(q.view).ok;
+        for (const Frame& q : queries) {
+          Localisation loc = l.localise(q.view);
+          *ok += loc.ok;
+          qms += loc.timing.query_ms;
+          vms += loc.timing.verify_ms;
+        }
         return since(t) / double(queries.size());
       };
       size_t ok1 = 0, ok2 = 0;
       time_on(small, &ok1);  // warm
       ok1 = 0;
-      double s1 = time_on(small, &ok1), s2 = time_on(big, &ok2);
+      double s1 = time_on(small, &ok1);
+      double q1 = qms, v1 = vms;
+      double s2 = time_on(big, &ok2);
+      fmt::print("query {:.2f} / {:.2f} ms, verify {:.2f} / {:.2f} ms a frame (small / big)\n",
+                 q1 / double(queries.size()), qms / double(queries.size()), v1 / double(queries.size()),
+                 vms / double(queries.size()));
       double ratio = s2 / s1;
       fmt::print("{} nodes: {:.2f} ms a query ({} of {} localised)\n", small.size(), 1e3 * s1, ok1, queries.size());
       fmt::print("{} nodes: {:.2f} ms a query ({} of {} localised)\n", big.size(), 1e3 * s2, ok2, queries.size());

@@ -51,8 +51,10 @@ FrameOutcome Foray::step(ForayFrame frame) {
     if (auto it = added_index_.find(*anchor_); it != added_index_.end()) {
       prior_own.push_back(*anchor_);
       for (const Edge& e : added_[it->second].edges) (added_index_.count(e.to) ? prior_own : prior).push_back(e.to);
+      for (const Uuid& n : own_.neighbours(*anchor_)) prior_own.push_back(n);
     } else {
       prior.push_back(*anchor_);
+      for (const Uuid& n : loc_.neighbours(*anchor_)) prior.push_back(n);
       if (neighbours_)
         for (const Uuid& n : neighbours_(*anchor_)) prior.push_back(n);
     }

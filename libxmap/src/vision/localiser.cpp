@@ -418,9 +418,13 @@ Localiser::Localiser(std::shared_ptr<const Vocabulary> vocab, FeatureParams feat
 void Localiser::add(const Node& node) {
   if (index_.count(node.id)) return;
   View v = node_view(node, *vocab_, params_);
-  uint32_t e = db_.add(v.bow);
-  (void)e;
+  db_.add(v.bow);  // entry i is views_[i]
   index_.emplace(node.id, static_cast<uint32_t>(views_.size()));
+  for (const Edge& e : node.edges) {
+    if (e.to == node.id) continue;
+    adjacent_[node.id].push_back(e.to);
+    adjacent_[e.to].push_back(node.id);
+  }
   ids_.push_back(node.id);
   views_.push_back(std::move(v));
 }
@@ -449,16 +453,51 @@ View Localiser::make_view(const cv::Mat& gray, const Intrinsics& camera, const c
   return v;
 }
 
-Localisation Localiser::localise(const View& view, std::span<const Uuid> neighbours) const {
+std::vector<Uuid> Localiser::neighbours(const Uuid& id) const {
+  std::vector<Uuid> out;
+  if (auto it = adjacent_.find(id); it != adjacent_.end()) {
+    out = it->second;
+    std::sort(out.begin(), out.end());
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+  }
+  return out;
+}
+
+Localisation Localiser::localise(const View& view, std::span<const Uuid> prior) const {
   Localisation out;
   auto t0 = Clock::now();
-  std::vector<Database::Hit> hits = db_.query(view.bow, params_.max_candidates, params_.min_bow_score);
-  for (const Uuid& n : neighbours) {
+  // The prior first, in the caller's order, each once.
+  std::vector<Database::Hit> hits;
+  std::vector<uint32_t> seen;
+  for (const Uuid& n : prior) {
     auto it = index_.find(n);
-    if (it == index_.end()) continue;
-    bool have = false;
-    for (const auto& h : hits) have |= h.entry == it->second;
-    if (!have) hits.push_back({it->second, Vocabulary::score(view.bow, views_[it->second].bow)});
+    if (it == index_.end() || std::find(seen.begin(), seen.end(), it->second) != seen.end()) continue;
+    seen.push_back(it->second);
+    hits.push_back({it->second, Vocabulary::score(view.bow, views_[it->second].bow)});
+  }
+  // Then the index: walked for the heaviest words, the candidates scored exactly.
+  BowVector heavy = view.bow;
+  if (heavy.words.size() > params_.query_words) {
+    std::vector<std::pair<WordId, float>> w = heavy.words;
+    std::nth_element(w.begin(), w.begin() + params_.query_words, w.end(), [](const auto& x, const auto& y) {
+      return x.second != y.second ? x.second > y.second : x.first < y.first;
+    });
+    w.resize(params_.query_words);
+    std::sort(w.begin(), w.end());
+    heavy.words = std::move(w);
+  }
+  std::vector<Database::Hit> found = db_.query(heavy, size_t{params_.max_candidates} * 4, 0.0f);
+  for (auto& h : found) h.score = Vocabulary::score(view.bow, views_[h.entry].bow);
+  std::sort(found.begin(), found.end(), [](const Database::Hit& x, const Database::Hit& y) {
+    return x.score != y.score ? x.score > y.score : x.entry < y.entry;
+  });
+  size_t taken = 0;
+  for (const auto& h : found) {
+    if (taken == params_.max_candidates || h.score < params_.min_bow_score) break;
+    ++taken;
+    if (std::find(seen.begin(), seen.end(), h.entry) != seen.end()) continue;
+    seen.push_back(h.entry);
+    hits.push_back(h);
   }
   out.timing.query_ms = ms_since(t0);
   auto t1 = Clock::now();

@@ -48,6 +48,10 @@ struct LocaliserParams {
   // Candidates: at most this many of the inverted index's best, at least this score.
   uint32_t max_candidates = 4;
   float min_bow_score = 0.015f;
+  // The inverted index is walked for the query's heaviest words only (the rarest, shortest
+  // posting lists), which keeps a query's cost nearly flat as the map grows; the candidates
+  // it finds are then scored exactly. Γ_M's matcher walks every word.
+  uint32_t query_words = 120;
   // Direct index: features are matched only under one vocabulary node this many levels above
   // the leaves.
   uint32_t direct_levels_up = 2;
@@ -130,9 +134,13 @@ class Localiser {
   size_t size() const { return views_.size(); }
   bool contains(const Uuid& id) const { return index_.count(id) != 0; }
 
-  // Localises a view (already quantised). `neighbours`: nodes near the last localisation
-  // (the graph neighbourhood of the prior), verified as candidates as well.
-  Localisation localise(const View& view, std::span<const Uuid> neighbours = {}) const;
+  // Localises a view (already quantised). `prior`: the node the robot was last localised at
+  // and its graph neighbours, verified first: a robot that knows where it was does not jump to
+  // a look-alike place down the street (perceptual aliasing); the index's candidates follow.
+  Localisation localise(const View& view, std::span<const Uuid> prior = {}) const;
+
+  // The nodes joined to `id` by an edge either way, among those added (by id).
+  std::vector<Uuid> neighbours(const Uuid& id) const;
 
   // Extracts and quantises a frame, with 3D points from a depth image (metres, CV_32F, or
   // CV_16U in millimetres) when one is given.
@@ -151,6 +159,7 @@ class Localiser {
   std::vector<Uuid> ids_;
   std::vector<View> views_;
   std::unordered_map<Uuid, uint32_t, UuidHash> index_;
+  std::unordered_map<Uuid, std::vector<Uuid>, UuidHash> adjacent_;
 };
 
 // Γ_M's matcher on this localiser: candidates from the inverted index above min_bow_score (a
