@@ -15,6 +15,7 @@
 #include "xmap/vision/ebn.h"
 #include "xmap/vision/frames.h"
 #include "xmap/vision/localiser.h"
+#include "xmap/world/world.h"
 
 namespace xmap::vision {
 namespace {
@@ -215,6 +216,76 @@ TEST(Localiser, VerdictIsTheSameWhicheverSideAsks) {
   EXPECT_EQ((*ab)[0].inliers, (*ba)[0].inliers);
   EXPECT_EQ((*ab)[0].score, (*ba)[0].score);
   EXPECT_TRUE((*ab)[0].pose == (*ba)[0].pose);
+}
+
+}  // namespace
+}  // namespace xmap::vision
+
+namespace xmap::vision {
+namespace {
+
+// The street world repeats facade textures along a street, so a frame can look like a place a
+// few metres on. EBN's odometry gate must refuse those: the bench's ST-ANNES run (forays 1-5 of
+// bench_localise) had two false localisations in its fifth foray without it.
+TEST(Localiser, OdometryGateRefusesLookAlikePlacesDownTheStreet) {
+  auto vocab = vocabulary();
+  ASSERT_TRUE(vocab);
+  auto made = world::World::make({});
+  ASSERT_TRUE(made.ok()) << made.status().message();
+  world::World w = std::move(made).value();
+  world::Renderer r(w);
+  Intrinsics k;
+  k.fx = r.camera().fx;
+  k.fy = r.camera().fy;
+  k.cx = r.camera().cx;
+  k.cy = r.camera().cy;
+  k.calibrated = true;
+  Localiser map(vocab, FeatureParams{}, LocaliserParams{});
+  std::map<Uuid, Pose> truth;
+  const char* conditions[] = {"day", "dusk", "night", "rain", "fog"};
+  size_t judged = 0, wrong = 0;
+  for (size_t f = 0; f < 5; ++f) {
+    world::ForayOptions o;
+    o.street = "ST-ANNES";
+    o.condition = conditions[f];
+    o.seed = 100 + f;
+    auto plan = world::plan_foray(w, o);
+    ASSERT_TRUE(plan.ok());
+    ExperienceOptions eo;
+    eo.agent = "robot";
+    eo.seed = 1000 + f;
+    Foray foray(map, eo);
+    std::map<size_t, Pose> frame_truth;
+    for (size_t i = 0; i < plan->frames.size(); ++i) {
+      cv::Mat depth;
+      cv::Mat g = r.render(*plan, i, &depth);
+      ForayFrame fr;
+      fr.view = map.make_view(g, k, &depth, nullptr);
+      fr.name = std::to_string(i);
+      if (i) fr.odometry = plan->frames[i].odometry;
+      fr.time = double(i);
+      const Pose& t = plan->frames[i].world_from_camera;
+      fr.quality = {{"truth_tx", t.translation.x()}, {"truth_ty", t.translation.y()}, {"truth_tz", t.translation.z()},
+                    {"truth_qw", t.rotation.w()},    {"truth_qx", t.rotation.x()},    {"truth_qy", t.rotation.y()},
+                    {"truth_qz", t.rotation.z()}};
+      FrameOutcome out = foray.step(std::move(fr));
+      if (out.added) truth[out.node] = t;
+      if (!out.localisation.ok) continue;
+      auto nt = truth.find(out.localisation.node);
+      ASSERT_NE(nt, truth.end());
+      ++judged;
+      Pose est = compose(nt->second, out.localisation.pose);
+      wrong += (est.translation - t.translation).norm() > 2.0 ||
+               est.rotation.angularDistance(t.rotation) * 180 / M_PI > 10.0;
+    }
+    for (auto& ins : foray.patch().inserts) {
+      Node n = ins.node;
+      ASSERT_TRUE(canonicalize(n).ok());
+      map.add(n);
+    }
+  }
+  EXPECT_GT(judged, 400u);
+  EXPECT_EQ(wrong, 0u) << "false localisations of " << judged;
 }
 
 }  // namespace

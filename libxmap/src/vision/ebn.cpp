@@ -44,6 +44,7 @@ FrameOutcome Foray::step(ForayFrame frame) {
   out.travelled = out.odometry.translation.norm();
   previous_ = frame.view;
   anchor_from_current_ = compose(anchor_from_current_, out.odometry);
+  last_from_current_ = compose(last_from_current_, out.odometry);
   since_localised_ += out.travelled;
 
   std::vector<Uuid> prior, prior_own;
@@ -59,7 +60,17 @@ FrameOutcome Foray::step(ForayFrame frame) {
         for (const Uuid& n : neighbours_(*anchor_)) prior.push_back(n);
     }
   }
-  out.localisation = loc_.localise(frame.view, prior);
+  std::function<bool(const Uuid&, const Pose&)> gate;
+  if (last_ && since_localised_ <= opt_.gate_reach) {
+    gate = [&](const Uuid& m, const Pose& current_in_m) {
+      std::optional<Pose> last_to_m = loc_.relative_pose(*last_, m, opt_.gate_hops);
+      if (!last_to_m) return true;  // nothing to compare with
+      Pose predicted = compose(*last_to_m, current_in_m);
+      double off = (predicted.translation - last_from_current_.translation).norm();
+      return off <= opt_.gate_error + opt_.gate_drift * since_localised_;
+    };
+  }
+  out.localisation = loc_.localise(frame.view, prior, gate);
   Localisation own;
   if (!out.localisation.ok && own_.size()) own = own_.localise(frame.view, prior_own);
   if (out.localisation.ok) {
@@ -82,6 +93,8 @@ FrameOutcome Foray::step(ForayFrame frame) {
     }
     anchor_ = m;
     anchor_from_current_ = out.localisation.pose;
+    last_ = m;
+    last_from_current_ = out.localisation.pose;
     dropouts_.push_back(since_localised_);
     since_localised_ = 0;
   } else if (own.ok) {

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <map>
 #include <thread>
 
 #include <opencv2/calib3d.hpp>
@@ -422,8 +423,8 @@ void Localiser::add(const Node& node) {
   index_.emplace(node.id, static_cast<uint32_t>(views_.size()));
   for (const Edge& e : node.edges) {
     if (e.to == node.id) continue;
-    adjacent_[node.id].push_back(e.to);
-    adjacent_[e.to].push_back(node.id);
+    adjacent_[node.id].emplace_back(e.to, e.pose);
+    adjacent_[e.to].emplace_back(node.id, inverse(e.pose));
   }
   ids_.push_back(node.id);
   views_.push_back(std::move(v));
@@ -456,14 +457,40 @@ View Localiser::make_view(const cv::Mat& gray, const Intrinsics& camera, const c
 std::vector<Uuid> Localiser::neighbours(const Uuid& id) const {
   std::vector<Uuid> out;
   if (auto it = adjacent_.find(id); it != adjacent_.end()) {
-    out = it->second;
+    for (const auto& [other, pose] : it->second) out.push_back(other);
     std::sort(out.begin(), out.end());
     out.erase(std::unique(out.begin(), out.end()), out.end());
   }
   return out;
 }
 
-Localisation Localiser::localise(const View& view, std::span<const Uuid> prior) const {
+std::optional<Pose> Localiser::relative_pose(const Uuid& from, const Uuid& to, size_t max_hops) const {
+  if (from == to) return Pose{};
+  // Breadth first, neighbours by id: the same path on every run.
+  std::map<Uuid, Pose> reached{{from, Pose{}}};
+  std::vector<Uuid> frontier{from};
+  for (size_t hop = 0; hop < max_hops && !frontier.empty(); ++hop) {
+    std::vector<Uuid> next;
+    for (const Uuid& n : frontier) {
+      auto it = adjacent_.find(n);
+      if (it == adjacent_.end()) continue;
+      std::vector<std::pair<Uuid, Pose>> edges = it->second;
+      std::sort(edges.begin(), edges.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+      for (const auto& [other, pose] : edges) {
+        if (reached.count(other)) continue;
+        Pose p = compose(reached.at(n), pose);
+        if (other == to) return p;
+        reached.emplace(other, p);
+        next.push_back(other);
+      }
+    }
+    frontier = std::move(next);
+  }
+  return std::nullopt;
+}
+
+Localisation Localiser::localise(const View& view, std::span<const Uuid> prior,
+                                 const std::function<bool(const Uuid&, const Pose&)>& accept) const {
   Localisation out;
   auto t0 = Clock::now();
   // The prior first, in the caller's order, each once.
@@ -508,6 +535,7 @@ Localisation Localiser::localise(const View& view, std::span<const Uuid> prior) 
     Verification v = verify(view, views_[h.entry], params_);
     ++out.candidates;
     if (v.inliers < params_.min_inliers) continue;
+    if (accept && !accept(ids_[h.entry], v.pose)) continue;
     out.ok = true;
     out.node = ids_[h.entry];
     out.inliers = v.inliers;

@@ -38,6 +38,12 @@ struct FrameOutcome {
 
 struct ExperienceOptions {
   std::string agent;
+  // The odometry gate: within `gate_reach` metres of the last localisation, a localisation at
+  // a node the graph joins to it (within `gate_hops` edges) must agree with odometry to
+  // `gate_error` metres plus `gate_drift` of the distance driven; a look-alike place down the
+  // street does not. Perceptual aliasing is the case it is for.
+  double gate_reach = 40, gate_error = 2.0, gate_drift = 0.05;
+  size_t gate_hops = 8;
   bool record = true;  // false: localise only (xmap localise)
   uint64_t seed = 0;   // new node ids: a UUID stream from this seed and the agent
 };
@@ -75,6 +81,10 @@ class Foray {
   std::optional<Uuid> anchor_;  // the node the robot was last at
   Pose anchor_from_current_;    // the current frame's pose in the anchor's frame
   double since_localised_ = 0;
+  // The odometry gate: the map node last localised against and the current frame's pose in
+  // its frame by odometry since.
+  std::optional<Uuid> last_;
+  Pose last_from_current_;
   std::vector<double> dropouts_;
   uint64_t counter_ = 0;
 };

@@ -6,6 +6,7 @@
 // above a fixed threshold. The same verification decides Γ_M's pairs (make_localiser_matcher).
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <span>
@@ -137,10 +138,16 @@ class Localiser {
   // Localises a view (already quantised). `prior`: the node the robot was last localised at
   // and its graph neighbours, verified first: a robot that knows where it was does not jump to
   // a look-alike place down the street (perceptual aliasing); the index's candidates follow.
-  Localisation localise(const View& view, std::span<const Uuid> prior = {}) const;
+  // `accept(node, pose)`, when given, may still refuse a candidate that geometry accepted
+  // (EBN's odometry gate); the next candidate is then tried.
+  Localisation localise(const View& view, std::span<const Uuid> prior = {},
+                        const std::function<bool(const Uuid&, const Pose&)>& accept = {}) const;
 
   // The nodes joined to `id` by an edge either way, among those added (by id).
   std::vector<Uuid> neighbours(const Uuid& id) const;
+  // The pose of `to` in the frame of `from` composed along the fewest edges (either way), at
+  // most `max_hops` of them; nullopt when no such path joins them.
+  std::optional<Pose> relative_pose(const Uuid& from, const Uuid& to, size_t max_hops) const;
 
   // Extracts and quantises a frame, with 3D points from a depth image (metres, CV_32F, or
   // CV_16U in millimetres) when one is given.
@@ -159,7 +166,8 @@ class Localiser {
   std::vector<Uuid> ids_;
   std::vector<View> views_;
   std::unordered_map<Uuid, uint32_t, UuidHash> index_;
-  std::unordered_map<Uuid, std::vector<Uuid>, UuidHash> adjacent_;
+  // Edges either way: (other, pose of other in this node's frame).
+  std::unordered_map<Uuid, std::vector<std::pair<Uuid, Pose>>, UuidHash> adjacent_;
 };
 
 // Γ_M's matcher on this localiser: candidates from the inverted index above min_bow_score (a
