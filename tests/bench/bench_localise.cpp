@@ -386,10 +386,30 @@ int main(int argc, char** argv) {
       fmt::print("query {:.2f} / {:.2f} ms, verify {:.2f} / {:.2f} ms a frame (small / big)\n",
                  q1 / double(queries.size()), qms / double(queries.size()), v1 / double(queries.size()),
                  vms / double(queries.size()));
+      // Driving: the same frames as a foray (EBN without recording), so the last node and its
+      // neighbours are verified first and the index serves only when they fail.
+      auto drive_time = [&](const Localiser& l, size_t* ok) {
+        ExperienceOptions eo;
+        eo.record = false;
+        Foray fo(l, eo);
+        auto t = Clock::now();
+        for (size_t i = 0; i < queries.size(); ++i) {
+          ForayFrame f;
+          f.view = queries[i].view;
+          if (i) f.odometry = queries[i].odometry;
+          *ok += fo.step(std::move(f)).localisation.ok;
+        }
+        return since(t) / double(queries.size());
+      };
+      size_t dk1 = 0, dk2 = 0;
+      double d1 = drive_time(small, &dk1), d2 = drive_time(big, &dk2);
+      fmt::print("driving: {:.2f} ms a frame against {} nodes ({} localised), {:.2f} ms against {} ({} localised); "
+                 "ratio {:.2f}\n",
+                 1e3 * d1, small.size(), dk1, 1e3 * d2, big.size(), dk2, d2 / d1);
       double ratio = s2 / s1;
       fmt::print("{} nodes: {:.2f} ms a query ({} of {} localised)\n", small.size(), 1e3 * s1, ok1, queries.size());
       fmt::print("{} nodes: {:.2f} ms a query ({} of {} localised)\n", big.size(), 1e3 * s2, ok2, queries.size());
-      fmt::print("ratio: {:.2f} (target <= 2)\n", ratio);
+      fmt::print("ratio: {:.2f} relocalising from nothing, {:.2f} driving (target <= 2)\n", ratio, d2 / d1);
       pass &= ratio <= 2.0;
     }
 
@@ -483,6 +503,21 @@ int main(int argc, char** argv) {
         for (const Frame& f : next) ok += l.localise(f.view).ok;
         return double(ok) / double(next.size());
       };
+      auto drive_rate = [&](const Localiser& l) {
+        ExperienceOptions eo;
+        eo.record = false;
+        Foray fo(l, eo);
+        size_t ok = 0;
+        for (size_t i = 0; i < next.size(); ++i) {
+          ForayFrame f;
+          f.view = next[i].view;
+          if (i) f.odometry = next[i].odometry;
+          ok += fo.step(std::move(f)).localisation.ok;
+        }
+        return double(ok) / double(next.size());
+      };
+      fmt::print("driving the next foray: {:.1f}% against a, {:.1f}% against b, {:.1f}% against the merge\n",
+                 100 * drive_rate(la), 100 * drive_rate(lb), 100 * drive_rate(lm));
       double ra = rate(la), rb = rate(lb), rm = rate(lm);
       fmt::print("merged: {} live nodes ({} superseded); the next foray ({}) localises {:.1f}% against a, {:.1f}% "
                  "against b, {:.1f}% against the merge\n",

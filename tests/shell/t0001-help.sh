@@ -19,7 +19,7 @@ test_expect_success 'the command list matches doc/commands.md' '
 test_expect_success 'xmap --help lists every command' '
 	xmap --help >out 2>err &&
 	test_must_be_empty err &&
-	sed -n "/^Subcommands:/,\$s/^  \([a-z]*\) .*/\1/p" out >listed &&
+	sed -n "/^Subcommands:/,\$s/^  \([a-z]*\)[ ,].*/\1/p" out >listed &&
 	printf "%s\n" $commands >expect &&
 	test_cmp expect listed
 '
@@ -74,7 +74,7 @@ for entry in $subcommands; do
 		xmap $cmd -h >out-h 2>err &&
 		test_must_be_empty err &&
 		grep '^Usage: xmap $cmd \\[OPTIONS\\] SUBCOMMAND' out-h &&
-		sed -n '/^Subcommands:/,\$s/^  \\([a-z]*\\) .*/\\1/p' out-h >listed &&
+		sed -n '/^Subcommands:/,\$s/^  \\([a-z]*\\)[ ,].*/\\1/p' out-h >listed &&
 		grep -x '$sub' listed
 	"
 
