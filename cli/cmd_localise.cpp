@@ -61,14 +61,7 @@ int run_localise(Context& ctx, const LocaliseArgs& a) {
   }
   vision::ExperienceOptions eo;
   eo.record = false;
-  auto neighbours = [&](const Uuid& id) {
-    std::vector<Uuid> out;
-    auto edges = live_edges(repo, info.tree, id);
-    if (edges.ok())
-      for (const LiveEdge& e : *edges) out.push_back(e.to);
-    return out;
-  };
-  vision::Foray foray(*loc, eo, neighbours);
+  vision::Foray foray(*loc, eo, live_neighbours(repo, info.tree));
   size_t frames = 0, localised = 0, judged = 0, false_loc = 0;
   double ms_total = 0;
   nlohmann::json jframes = nlohmann::json::array();

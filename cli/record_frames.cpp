@@ -13,14 +13,7 @@ int run_record_frames(Context& ctx, Repository& repo, const PatchOptions& opts, 
   vision::ExperienceOptions eo;
   eo.agent = opts.agent;
   eo.seed = a.seed ? a.seed : static_cast<uint64_t>(opts.time);
-  auto neighbours = [&](const Uuid& id) {
-    std::vector<Uuid> out;
-    auto edges = live_edges(repo, info.tree, id);
-    if (edges.ok())
-      for (const LiveEdge& e : *edges) out.push_back(e.to);
-    return out;
-  };
-  vision::Foray foray(*loc, eo, neighbours);
+  vision::Foray foray(*loc, eo, live_neighbours(repo, info.tree));
   size_t frames = 0, localised = 0, added = 0;
   Status s = drive_foray(ctx, a.foray, tables, *loc, foray, !tables.truth.empty(),
                          [&](const vision::ForayFrame&, const vision::FrameOutcome& o) {

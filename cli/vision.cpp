@@ -68,6 +68,16 @@ Result<std::unique_ptr<vision::Localiser>> repo_localiser(const Repository& repo
   return loc;
 }
 
+std::function<std::vector<Uuid>(const Uuid&)> live_neighbours(const Repository& repo, const Oid& state) {
+  return [&repo, state](const Uuid& id) {
+    std::vector<Uuid> out;
+    auto edges = live_edges(repo, state, id);
+    if (edges.ok())
+      for (const LiveEdge& e : *edges) out.push_back(e.to);
+    return out;
+  };
+}
+
 Result<std::unique_ptr<Matcher>> repo_matcher(const Repository& repo) {
   if (!repo.format().vocabulary) return std::unique_ptr<Matcher>();
   XMAP_ASSIGN(auto vocab, repo_vocabulary(repo));

@@ -26,6 +26,9 @@ Result<std::shared_ptr<const vision::Vocabulary>> repo_vocabulary(const Reposito
 Result<vision::FeatureParams> repo_features(const Repository& repo);
 // The localiser over the live nodes of `state`.
 Result<std::unique_ptr<vision::Localiser>> repo_localiser(const Repository& repo, const Oid& state);
+// The live graph's neighbours of a node in `state` (edges followed through supersessions), the
+// prior a foray verifies first. `repo` must outlive the function.
+std::function<std::vector<Uuid>(const Uuid&)> live_neighbours(const Repository& repo, const Oid& state);
 // Γ_M's matcher for this repository: the localiser's when the format names a vocabulary,
 // else nullptr (the descriptor matcher).
 Result<std::unique_ptr<Matcher>> repo_matcher(const Repository& repo);
