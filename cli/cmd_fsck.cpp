@@ -18,10 +18,11 @@ int run_fsck(Context& ctx, const FsckArgs& a) {
   if (a.json) {
     nlohmann::json problems = nlohmann::json::array();
     for (const auto& p : r.problems) problems.push_back({{"id", p.id}, {"object", p.object}, {"message", p.message}});
-    nlohmann::json j = {{"ok", r.ok()}, {"problems", problems}, {"components", r.components}};
+    nlohmann::json j = {{"ok", r.ok()}, {"problems", problems}, {"components", r.components}, {"frontier_edges", r.frontier_edges}};
     *ctx.out << j.dump() << "\n";
   } else {
     for (const auto& p : r.problems) *ctx.out << p.id << " " << p.object << ": " << p.message << "\n";
+    if (r.frontier_edges) *ctx.out << "frontier " << r.frontier_edges << "\n";
     *ctx.out << "components " << r.components << "\n";
   }
   return r.ok() ? kExitOk : kExitRefused;

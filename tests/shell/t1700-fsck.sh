@@ -71,7 +71,7 @@ test_expect_success 'fsck of an empty repository is clean: components 0' '
 	test_cmp expect out &&
 	test_must_be_empty err &&
 	xmap -C repo fsck --json >out &&
-	echo "{\"components\":0,\"ok\":true,\"problems\":[]}" >expect &&
+	echo "{\"components\":0,\"frontier_edges\":0,\"ok\":true,\"problems\":[]}" >expect &&
 	test_cmp expect out
 '
 
@@ -93,7 +93,7 @@ test_expect_success 'fsck of a good map is clean and counts its components' '
 	echo "components 2" >expect &&
 	test_cmp expect out &&
 	xmap -C repo fsck --json >out &&
-	echo "{\"components\":2,\"ok\":true,\"problems\":[]}" >expect &&
+	echo "{\"components\":2,\"frontier_edges\":0,\"ok\":true,\"problems\":[]}" >expect &&
 	test_cmp expect out
 '
 
@@ -264,14 +264,21 @@ test_expect_success 'a node both live and tombstoned: live-and-tombstoned' '
 	fsck_finds live-and-tombstoned "$tpath"
 '
 
-test_expect_success 'an edge to an unknown id: dangling-edge' '
+test_expect_success 'an edge to an unknown id is a frontier, not a problem' '
 	npath=$(blob_path donor HEAD $U3 nodes) &&
 	test "$npath" = "$P3" &&
 	node=$(copy_blob donor HEAD:$npath repo) &&
 	sed "s|^100644 $O3 |100644 $node |" base.list >list &&
 	bad_state list &&
-	fsck_finds dangling-edge "$P3" &&
-	grep "^dangling-edge $P3: edge to $U9, which is neither live nor tombstoned$" out
+	test_must_fail --code=1 xmap -C repo fsck bad >out &&
+	grep "^frontier 1$" out &&
+	# The donor node has an edge the lone node had not: the summary no longer adds up, and
+	# that is the only problem.
+	grep -v "^frontier \|^components " out >problems &&
+	grep "^bad-summary summary: " problems &&
+	test_line_count = 1 problems &&
+	test_must_fail --code=1 xmap -C repo fsck --json bad >out.json &&
+	grep "\"frontier_edges\":1" out.json
 '
 
 test_expect_success 'a node blob with mode 100755 in a subtree: bad-mode' '

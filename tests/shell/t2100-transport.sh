@@ -194,7 +194,7 @@ test_expect_success 'a truncated node blob is refused' '
 	refused "truncated"
 '
 
-test_expect_success 'an edge to a node the state does not hold is refused' '
+test_expect_success 'an edge to a node the state does not hold is a frontier: accepted' '
 	printf "{\"id\":\"%s\",\"edges\":[{\"to\":\"%s\"}]}\n" "$(uuid 1 ab000000)" "$(uuid 1 a0000000)" >edge.jsonl &&
 	xmap init scratch.xmap >/dev/null &&
 	printf "{\"id\":\"%s\"}\n" "$(uuid 1 a0000000)" | xmap -C scratch.xmap record --nodes - >/dev/null &&
@@ -207,8 +207,25 @@ i = b.find(bytes.fromhex(\"a0000000000040008000000000000001\"))
 b[i:i+4] = bytes.fromhex(\"deadbeef\")
 open(\"edge2.bin\", \"wb\").write(b)" &&
 	blob=$(git -C evil.xmap hash-object -w "$TRASH/edge2.bin") &&
-	replace_blob "${line#*	}" $blob &&
-	refused "which the state does not hold"
+	# A new node with one edge: the summary grows by a node, an edge and the blob.
+	git -C evil.xmap cat-file blob good:summary >summary &&
+	python3 -c "
+import os
+s = dict(l.split() for l in open(\"summary\"))
+s[\"nodes\"] = str(int(s[\"nodes\"]) + 1)
+s[\"edges\"] = str(int(s[\"edges\"]) + 1)
+s[\"bytes\"] = str(int(s[\"bytes\"]) + os.path.getsize(\"edge2.bin\"))
+open(\"summary2\", \"w\").write(\"\".join(k + \" \" + s[k] + \"\\n\" for k in (\"nodes\", \"edges\", \"tombstones\", \"bytes\")))" &&
+	sblob=$(git -C evil.xmap hash-object -w "$TRASH/summary2") &&
+	GIT_INDEX_FILE="$TRASH/evil.index" git -C evil.xmap read-tree good &&
+	GIT_INDEX_FILE="$TRASH/evil.index" git -C evil.xmap update-index --add --cacheinfo "100644,$blob,${line#*	}" &&
+	GIT_INDEX_FILE="$TRASH/evil.index" git -C evil.xmap update-index --cacheinfo "100644,$sblob,summary" &&
+	tree=$(GIT_INDEX_FILE="$TRASH/evil.index" git -C evil.xmap write-tree) &&
+	git -C evil.xmap update-ref refs/heads/main good &&
+	peer_commit evil.xmap $tree &&
+	xmap -C a.xmap fetch -q evil &&
+	xmap -C a.xmap fsck evil/main >out &&
+	grep "^frontier 1$" out
 '
 
 test_expect_success 'a node stored under the wrong fan-out path is refused' '

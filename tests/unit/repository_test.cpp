@@ -9,6 +9,7 @@
 #include "xmap/merge/fsck.h"
 #include "xmap/merge/revert.h"
 #include "xmap/model/codec.h"
+#include "xmap/storage/document.h"
 #include "xmap/storage/patch.h"
 
 namespace xmap {
@@ -238,6 +239,38 @@ TEST(Repository, CompareAndSwapRefusesAStaleHead) {
   Oid bogus = root;
   bogus.bytes[0] ^= 1;
   EXPECT_EQ(repo.update_head(bogus, root, "test").code(), Code::not_fast_forward);
+}
+
+
+// A document under a ref: versions chain as commits, a stale writer is refused, the map's
+// branch is untouched.
+TEST(Document, WritesChainAndRefuseStaleWriters) {
+  testing::TempDir d;
+  auto repo = Repository::init(d.path() + "/r", InitOptions{Format{}, {}, ""});
+  ASSERT_TRUE(repo.ok());
+  const std::string ref = "refs/xmap/market/ledger";
+  Signature who{"robot1", "robot1@xmap", 1700000000, 0};
+  auto none = read_document(*repo, ref, "ledger.json");
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->commit);
+  EXPECT_EQ(none->text, "");
+  Oid head = *repo->head();
+  auto first = write_document(*repo, ref, "ledger.json", "{\"v\":1}\n", std::nullopt, who, "ledger");
+  ASSERT_TRUE(first.ok()) << first.status().message();
+  auto second = write_document(*repo, ref, "ledger.json", "{\"v\":2}\n", *first, who, "ledger");
+  ASSERT_TRUE(second.ok());
+  auto read = read_document(*repo, ref, "ledger.json");
+  ASSERT_TRUE(read.ok());
+  EXPECT_EQ(read->text, "{\"v\":2}\n");
+  EXPECT_EQ(read->commit, *second);
+  EXPECT_EQ(repo->read_commit(*second)->parents, std::vector<Oid>{*first});
+  // A writer that read the first version loses the race.
+  auto stale = write_document(*repo, ref, "ledger.json", "{\"v\":3}\n", *first, who, "ledger");
+  EXPECT_EQ(stale.status().code(), Code::not_fast_forward);
+  auto fresh = write_document(*repo, "refs/xmap/other", "x", "y", *first, who, "x");
+  EXPECT_EQ(fresh.status().code(), Code::not_fast_forward);  // expected a ref that does not exist
+  EXPECT_EQ(*repo->head(), head);
+  EXPECT_EQ(read_document(*repo, ref, "other.json").status().code(), Code::corruption);
 }
 
 }  // namespace

@@ -315,9 +315,8 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
   for (size_t i = 0; i < nodes.size(); ++i) {
     for (const Uuid& to : nodes[i].second) {
       if (index.count(to)) { uf.unite(i, index[to]); continue; }
-      if (!tombs.count(to)) {
-        check.problem("dangling-edge", entry_path(format, EntryKind::node, nodes[i].first),
-                      fmt::format("edge to {}, which is neither live nor tombstoned", to.to_string()));
+      if (!tombs.count(to)) {  // a frontier: the node is part of a map held only in part
+        ++report.frontier_edges;
         continue;
       }
       if (auto now = resolve(to)) uf.unite(i, index[*now]);
@@ -330,8 +329,7 @@ Result<FsckReport> fsck_state(const Repository& repo, const Oid& state) {
     if (!from) continue;  // a broken chain, reported above
     for (const Uuid& to : targets) {
       if (!index.count(to) && !tombs.count(to)) {
-        check.problem("dangling-edge", entry_path(format, EntryKind::superseded, id),
-                      fmt::format("edge to {}, which is neither live nor tombstoned", to.to_string()));
+        ++report.frontier_edges;
         continue;
       }
       if (auto now = resolve(to)) uf.unite(index[*from], index[*now]);

@@ -71,7 +71,7 @@ class Verifier {
       if (size > limits_.max_blob) return fail(n.path, n.blob, fmt::format("{} bytes, over the limit of {}", size, limits_.max_blob));
       XMAP_ASSIGN(std::string data, view_.read_blob(n.blob));
       std::span bytes(reinterpret_cast<const uint8_t*>(data.data()), data.size());
-      std::vector<Uuid> targets;   // ids the state must know (live or tombstoned)
+      std::vector<Uuid> targets;   // ids the state must know (live or tombstoned): survivors
       std::vector<Uuid> contents;  // ids whose content the state must hold
       std::vector<EntryKind> absent;  // entries of n.id that must not exist
       std::optional<EntryKind> present;  // an entry of n.id that must exist
@@ -85,7 +85,8 @@ class Verifier {
           auto node = decode_node(bytes);
           if (!node.ok()) return fail(n.path, n.blob, node.status().message());
           XMAP_TRY(check_id(node->id));
-          for (const Edge& e : node->edges) targets.push_back(e.to);
+          // Edges may lead out of the state: a robot that bought some products of a map holds
+          // part of it, and an edge to a node it does not hold is a frontier (fsck counts them).
           if (n.kind == EntryKind::node) absent = {EntryKind::tombstone, EntryKind::superseded};
           else { absent = {EntryKind::node}; present = EntryKind::tombstone; }
           break;

@@ -8,6 +8,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <fmt/ranges.h>
+
 #include "git.h"
 
 namespace xmap {
@@ -114,9 +116,17 @@ class GitQuarantine final : public Quarantine {
     fo.callbacks.credentials = agent_credentials;
     fo.download_tags = GIT_REMOTE_DOWNLOAD_TAGS_NONE;
     fo.update_fetchhead = 0;
-    std::string spec = std::string("+refs/heads/*:") + kIncoming + "*";
-    char* specs[] = {spec.data()};
-    git_strarray refspecs{specs, 1};
+    std::vector<std::string> spec_text;
+    if (options.refs.empty()) spec_text.push_back(std::string("+refs/heads/*:") + kIncoming + "*");
+    for (const std::string& r : options.refs) {
+      int valid = 0;
+      if (r.rfind("refs/", 0) != 0 || git_reference_name_is_valid(&valid, r.c_str()) != 0 || !valid)
+        return Error(Code::invalid, "'{}' is not a ref name", r);
+      spec_text.push_back(fmt::format("+{}:{}{}", r, kIncoming, r.substr(5)));
+    }
+    std::vector<char*> specs;
+    for (std::string& t : spec_text) specs.push_back(t.data());
+    git_strarray refspecs{specs.data(), specs.size()};
     XMAP_GIT(git_remote_fetch(remote, &refspecs, &fo, nullptr), fmt::format("unable to fetch from '{}'", url));
     git_buf head = GIT_BUF_INIT;
     if (git_remote_default_branch(&head, remote) == 0 && head.ptr) {
@@ -133,6 +143,8 @@ class GitQuarantine final : public Quarantine {
         branches_.emplace_back(std::string(git_reference_name(ref)).substr(std::strlen(kIncoming)), git::from_git(*t));
     }
     git_reference_iterator_free(it);
+    if (branches_.empty() && !options.refs.empty())
+      return Error(Code::not_found, "'{}' has none of {}", url, fmt::join(options.refs, ", "));
     if (branches_.empty()) return Error(Code::not_found, "'{}' has no branches", url);
     bool has_head = false;
     for (const auto& b : branches_) has_head |= b.first == head_;

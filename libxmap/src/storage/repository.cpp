@@ -1,5 +1,7 @@
 #include "xmap/storage/repository.h"
 
+#include <algorithm>
+
 #include <sys/stat.h>
 
 #include <filesystem>
@@ -50,6 +52,12 @@ class PackBatch final : public WriteBatch {
   }
 
   Oid add_blob(std::string_view data) override { return pack_.add(ObjectType::blob, data); }
+
+  Oid add_tree(const std::vector<std::tuple<std::string, uint32_t, Oid>>& entries) override {
+    std::vector<TreeEntry> items;
+    for (const auto& [name, mode, id] : entries) items.push_back(TreeEntry{name, mode, id});
+    return pack_.add(ObjectType::tree, serialize_tree(std::move(items)));
+  }
 
   Result<Oid> edit_state(const Oid& base, std::span<const StateEdit> edits,
                          const Summary& summary) override {
@@ -396,6 +404,53 @@ Status Repository::update_head(const Oid& expected, const Oid& target, std::stri
   XMAP_GIT(rc, fmt::format("unable to update '{}'", branch));
   git_reference_free(out);
   return Status::Ok();
+}
+
+Status Repository::update_ref(const std::string& ref, const std::optional<Oid>& expected, const Oid& target,
+                              std::string_view reflog_message) {
+  git_oid want = git::to_git(target);
+  git_reference* out = nullptr;
+  std::string msg(reflog_message);
+  int rc;
+  if (expected) {
+    git_oid old = git::to_git(*expected);
+    rc = git_reference_create_matching(&out, impl_->repo.get(), ref.c_str(), &want, 1, &old, msg.c_str());
+    if (rc == GIT_ENOTFOUND) rc = GIT_EMODIFIED;  // someone removed it
+  } else {
+    rc = git_reference_create(&out, impl_->repo.get(), ref.c_str(), &want, 0, msg.c_str());
+    if (rc == GIT_EEXISTS) rc = GIT_EMODIFIED;
+  }
+  if (rc == GIT_EMODIFIED)
+    return Error(Code::not_fast_forward, "'{}' moved while this command ran; nothing was changed", ref);
+  if (rc == GIT_ELOCKED) return Error(Code::locked, "'{}' is locked by another process; nothing was changed", ref);
+  XMAP_GIT(rc, fmt::format("unable to update '{}'", ref));
+  git_reference_free(out);
+  return Status::Ok();
+}
+
+Result<std::optional<Oid>> Repository::read_ref(const std::string& ref) const {
+  git_oid g;
+  int rc = git_reference_name_to_id(&g, impl_->repo.get(), ref.c_str());
+  if (rc == GIT_ENOTFOUND) return std::optional<Oid>();
+  XMAP_GIT(rc, fmt::format("unable to read '{}'", ref));
+  return std::optional<Oid>(git::from_git(g));
+}
+
+Result<std::vector<std::pair<std::string, Oid>>> Repository::list_refs(const std::string& prefix) const {
+  git_reference_iterator* it = nullptr;
+  std::string glob = prefix + "*";
+  XMAP_GIT(git_reference_iterator_glob_new(&it, impl_->repo.get(), glob.c_str()), "unable to list refs");
+  std::vector<std::pair<std::string, Oid>> out;
+  git_reference* ref = nullptr;
+  while (git_reference_next(&ref, it) == 0) {
+    git::RefPtr r(ref);
+    std::string name = git_reference_name(ref);
+    if (const git_oid* t = git_reference_target(ref); t && name.rfind(prefix, 0) == 0)
+      out.emplace_back(std::move(name), git::from_git(*t));
+  }
+  git_reference_iterator_free(it);
+  std::sort(out.begin(), out.end());
+  return out;
 }
 
 Status Repository::update_ref_for_test(const std::string& ref, const Oid& target) {

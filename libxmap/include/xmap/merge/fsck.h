@@ -21,6 +21,9 @@ struct FsckReport {
   std::vector<FsckProblem> problems;
   size_t components = 0;  // connected components of the live map (reported, not a problem)
   size_t nodes = 0, tombstones = 0;
+  // Edges to nodes the state does not hold (reported, not a problem): a robot that bought some
+  // products of a map holds part of it (xmap-market(1)); the rest arrives with later purchases.
+  size_t frontier_edges = 0;
   bool ok() const { return problems.empty(); }
 };
 

@@ -19,7 +19,7 @@ struct VerifyLimits {
 // verified earlier in this fetch: they are added to `verified`) are not re-read. Code::invalid,
 // naming the commit, path and object, when anything is not what xmap writes: a path, mode,
 // name or order a state may not hold, a non-canonical or oversized blob, NaN or non-unit poses,
-// an edge or supersession to an id the state does not hold, a node both live and tombstoned,
+// a supersession to an id the state does not hold (edges may: frontier edges), a node both live and tombstoned,
 // another format, or a summary that does not add up.
 Status verify_commit(const Repository& view, const Oid& commit, const Format& ours,
                      const std::function<bool(const Oid&)>& trusted, std::unordered_set<std::string>& verified,

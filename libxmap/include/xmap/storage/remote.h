@@ -19,6 +19,10 @@ struct TransferProgress {
 struct FetchOptions {
   // Called as objects arrive (from libgit2's transfer callback); may be empty.
   std::function<void(const TransferProgress&)> progress;
+  // The peer's refs to fetch ("refs/xmap/products/BROAD%2F03"), instead of its branches; each
+  // then appears among branches() by its name without "refs/" ("xmap/products/BROAD%2F03").
+  // Refs the peer does not have are not fetched (Code::not_found when it has none of them).
+  std::vector<std::string> refs;
 };
 
 // A fetch whose objects sit in a scratch repository beside the real one (its object store

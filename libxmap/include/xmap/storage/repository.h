@@ -10,6 +10,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <tuple>
 #include <vector>
 
 #include "xmap/model/node.h"
@@ -101,6 +102,8 @@ class WriteBatch {
  public:
   virtual ~WriteBatch() = default;
   virtual Oid add_blob(std::string_view data) = 0;
+  // A plain tree of blobs (mode 0100644) and trees (040000), e.g. a document's (document.h).
+  virtual Oid add_tree(const std::vector<std::tuple<std::string, uint32_t, Oid>>& entries) = 0;
   // The tree of `base` (a state) with the edits applied and `summary` as its summary blob.
   // Rewrites only the touched subtrees. Edits name each id at most once.
   virtual Result<Oid> edit_state(const Oid& base, std::span<const StateEdit> edits,
@@ -194,6 +197,16 @@ class Repository {
   // Moves the current branch from `expected` to `target` by compare-and-swap: Code::
   // not_fast_forward when another writer moved it first, Code::locked when its lock is held.
   Status update_head(const Oid& expected, const Oid& target, std::string_view reflog_message);
+
+  // Moves any ref (e.g. "refs/xmap/products/...") from `expected` to `target` by compare-and-
+  // swap; with `expected` nullopt the ref must not exist yet. Code::not_fast_forward when another
+  // writer got there first, Code::locked when its lock is held. Fsynced when durable.
+  Status update_ref(const std::string& ref, const std::optional<Oid>& expected, const Oid& target,
+                    std::string_view reflog_message);
+  // The commit `ref` points at, nullopt when there is no such ref.
+  Result<std::optional<Oid>> read_ref(const std::string& ref) const;
+  // Every direct ref whose name starts with `prefix` ("refs/xmap/products/"), sorted by name.
+  Result<std::vector<std::pair<std::string, Oid>>> list_refs(const std::string& prefix) const;
 
   // Points `ref` at `target` unconditionally (creating it): for tests and simulations.
   Status update_ref_for_test(const std::string& ref, const Oid& target);
