@@ -5,7 +5,8 @@ set(XMAP_INCLUDE ${CMAKE_CURRENT_SOURCE_DIR}/include)
 add_library(xmap_base STATIC
   src/base/status.cpp
   src/base/hex.cpp
-  src/base/sha1.cpp)
+  src/base/sha1.cpp
+  src/base/rng.cpp)
 target_include_directories(xmap_base PUBLIC ${XMAP_INCLUDE})
 target_link_libraries(xmap_base PUBLIC fmt::fmt PRIVATE xmap_warnings OpenSSL::Crypto)
 
@@ -28,7 +29,8 @@ add_library(xmap_storage STATIC
   src/storage/overlay.cpp
   src/storage/derive.cpp
   src/storage/live.cpp
-  src/storage/remote.cpp)
+  src/storage/remote.cpp
+  src/storage/document.cpp)
 target_link_libraries(xmap_storage PUBLIC xmap_model
   PRIVATE xmap_warnings PkgConfig::LIBGIT2 ZLIB::ZLIB)
 
@@ -40,8 +42,19 @@ add_library(xmap_merge STATIC
   src/merge/merge.cpp
   src/merge/verify.cpp
   src/merge/fetch.cpp
-  src/merge/simulate.cpp)
+  src/merge/simulate.cpp
+  src/merge/products.cpp)
 target_link_libraries(xmap_merge PUBLIC xmap_storage PRIVATE xmap_warnings)
+
+# The data market: prices, beliefs, samples, tenders and bandits, the catalogue. Values in,
+# values out: no repositories, sockets or terminals.
+add_library(xmap_market STATIC
+  src/market/value.cpp
+  src/market/beliefs.cpp
+  src/market/sampling.cpp
+  src/market/tender.cpp
+  src/market/catalogue.cpp)
+target_link_libraries(xmap_market PUBLIC xmap_merge PRIVATE xmap_warnings nlohmann_json::nlohmann_json)
 
 # The localiser: features, the place vocabulary, verification; the matcher Γ_M uses.
 add_library(xmap_vision STATIC
@@ -49,9 +62,10 @@ add_library(xmap_vision STATIC
   src/vision/vocabulary.cpp
   src/vision/database.cpp
   src/vision/localiser.cpp
-  src/vision/ebn.cpp)
+  src/vision/ebn.cpp
+  src/vision/products.cpp)
 target_include_directories(xmap_vision PUBLIC ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(xmap_vision PUBLIC xmap_merge opencv_core opencv_imgproc opencv_features2d opencv_calib3d
+target_link_libraries(xmap_vision PUBLIC xmap_market xmap_merge opencv_core opencv_imgproc opencv_features2d opencv_calib3d
   PRIVATE xmap_warnings)
 
 # Frames from image files and videos: OpenCV's imgcodecs and videoio pull in a hundred-odd
@@ -70,6 +84,16 @@ target_include_directories(xmap_world PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(xmap_world PUBLIC xmap_model ${OpenCV_LIBS}
   PRIVATE xmap_warnings nlohmann_json::nlohmann_json)
 
+# The market's network layer: HTTP/1.1 + JSON over cpp-httplib, and a delaying, counting TCP
+# proxy. Only this module touches httplib or sockets.
+add_library(xmap_net STATIC
+  src/net/json.cpp
+  src/net/http.cpp
+  src/net/proxy.cpp)
+# nlohmann_json is public: parse_json hands out nlohmann::json values.
+target_link_libraries(xmap_net PUBLIC xmap_base nlohmann_json::nlohmann_json
+  PRIVATE xmap_warnings PkgConfig::CPPHTTPLIB Threads::Threads)
+
 # The whole library, for the CLI and tests.
 add_library(xmap INTERFACE)
-target_link_libraries(xmap INTERFACE xmap_vision_io xmap_vision xmap_world xmap_merge xmap_storage xmap_model xmap_base)
+target_link_libraries(xmap INTERFACE xmap_net xmap_vision_io xmap_vision xmap_world xmap_market xmap_merge xmap_storage xmap_model xmap_base)

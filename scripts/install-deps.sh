@@ -10,6 +10,7 @@ packages="
   libssl-dev zlib1g-dev groff-base python3
   gnuplot-nox fonts-dejavu-core
   libopencv-dev opencv-doc visp-images-data
+  libcpp-httplib-dev libbrotli-dev
 "
 
 missing=""
