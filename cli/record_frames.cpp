@@ -12,7 +12,11 @@ int run_record_frames(Context& ctx, Repository& repo, const PatchOptions& opts, 
   XMAP_ASSIGN_OR_REPORT(std::unique_ptr<vision::Localiser> loc, repo_localiser(repo, info.tree));
   vision::ExperienceOptions eo;
   eo.agent = opts.agent;
-  eo.seed = a.seed ? a.seed : static_cast<uint64_t>(opts.time);
+  // By default the commit time mixed with the commit recorded on: two forays recorded at one
+  // (pinned) time still draw different ids, and the same foray on the same map and time the same.
+  uint64_t on = 0;
+  for (int i = 0; i < 8; ++i) on = on << 8 | head.bytes[size_t(i)];
+  eo.seed = a.seed ? a.seed : static_cast<uint64_t>(opts.time) ^ on;
   vision::Foray foray(*loc, eo, live_neighbours(repo, info.tree));
   size_t frames = 0, localised = 0, added = 0;
   Status s = drive_foray(ctx, a.foray, tables, *loc, foray, !tables.truth.empty(),

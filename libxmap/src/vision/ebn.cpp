@@ -116,6 +116,9 @@ FrameOutcome Foray::step(ForayFrame frame) {
       if (std::isfinite(p.x()) && std::isfinite(p.y()) && std::isfinite(p.z()) && p.z() > 0)
         n.landmarks.push_back({i, p});
     }
+    // γ under the inliers policy (and the market's price): the features a visual odometry
+    // could track at this node, those with a 3D point, unless the caller measured VO itself.
+    if (!n.quality.count("vo_inliers")) n.quality["vo_inliers"] = static_cast<double>(n.landmarks.size());
     set_node_intrinsics(n, frame.view.camera);
     if (anchor_) {
       Edge e;

@@ -21,7 +21,9 @@ struct ForayFrame {
   std::optional<Pose> odometry;  // this frame's pose in the previous frame's (p_prev = T p_this)
   std::optional<std::string> product;
   std::optional<double> time;
-  std::map<std::string, double> quality;  // extra figures for a new node (e.g. truth_*)
+  // Extra figures for a new node (e.g. truth_*). A new node also gets "vo_inliers", its
+  // features with a 3D point (γ of the inliers policy), unless this names one.
+  std::map<std::string, double> quality;
 };
 
 struct FrameOutcome {
