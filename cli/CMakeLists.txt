@@ -27,13 +27,18 @@ add_library(xmap_cli STATIC
   cmd_push.cpp
   cmd_clone.cpp
   cmd_simulate.cpp
+  cmd_serve.cpp
+  cmd_market.cpp
+  cmd_trade.cpp
+  cmd_proxy.cpp
+  market.cpp
   vision.cpp
   forward.cpp
   plot.cpp
   transfer.cpp)
 target_include_directories(xmap_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_compile_definitions(xmap_cli PUBLIC XMAP_VERSION="${PROJECT_VERSION}")
-target_link_libraries(xmap_cli PUBLIC xmap_vision xmap_merge xmap_storage xmap_model xmap_base CLI11::CLI11
+target_link_libraries(xmap_cli PUBLIC xmap_net xmap_market xmap_vision xmap_merge xmap_storage xmap_model xmap_base CLI11::CLI11
   nlohmann_json::nlohmann_json PRIVATE xmap_warnings)
 
 # The commands that see: frames from files and videos, the street world (vision.h says why they

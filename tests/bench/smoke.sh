@@ -1,7 +1,7 @@
 #!/bin/bash
 # bench-smoke: runs each benchmark at a tiny size so that it cannot rot. A missed target
 # (exit 1) is expected at these sizes and accepted; an error (exit 2, a crash) fails the test.
-# usage: smoke.sh BENCH_RECORD BENCH_DIFF BENCH_STATE BENCH_MERGE BENCH_PULL BENCH_MATCH
+# usage: smoke.sh BENCH_RECORD BENCH_DIFF BENCH_STATE BENCH_MERGE BENCH_PULL BENCH_MATCH BENCH_MARKET
 set -u
 status=0
 run() {
@@ -19,4 +19,5 @@ run "$3" 300 --reps=1 --chunk=120
 run "$4" 300 30 --reps=1 --chunk=120
 run "$5" 20 50 --chunk=25
 run "$6" 20 40 --sample=10 --reps=1
+run "$7" 2 20 10 --reps=2
 exit $status

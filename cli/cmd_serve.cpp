@@ -1,0 +1,390 @@
+// xmap serve: one robot's presence on the network. Its repository is served by a real git
+// daemon (git://, read-only: buyers fetch, nobody pushes into a robot), and the market endpoint
+// (xmap-protocol(5)) answers hellos, catalogues, tenders, advisories, advertisements and
+// receipts. Runs until SIGINT or SIGTERM.
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <charconv>
+#include <cstdio>
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <thread>
+
+#include "market.h"
+#include "xmap/model/codec.h"
+#include "xmap/net/json.h"
+
+
+namespace xmap::cli {
+namespace {
+
+struct ServeArgs {
+  std::string listen = "127.0.0.1:0";
+  int git_port = 0;
+  std::string ready_file;
+  std::string agent;
+  std::string log;
+  int timeout_ms = 5000;
+  size_t max_sample = kMaxSampleBytes;
+};
+
+// A free TCP port on `host` (the kernel's choice), for git daemon, which cannot report one.
+Result<uint16_t> free_port(const std::string& host) {
+  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return Error(Code::io, "unable to open a socket: {}", std::strerror(errno));
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = 0;
+  if (::inet_pton(AF_INET, host.c_str(), &a.sin_addr) != 1) {
+    ::close(fd);
+    return Error(Code::invalid, "'{}' is not an IPv4 address to listen on", host);
+  }
+  socklen_t len = sizeof a;
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 ||
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) != 0) {
+    int e = errno;
+    ::close(fd);
+    return Error(Code::io, "unable to bind {}: {}", host, std::strerror(e));
+  }
+  ::close(fd);
+  return ntohs(a.sin_port);
+}
+
+bool accepts(const std::string& host, uint16_t port) {
+  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return false;
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(port);
+  ::inet_pton(AF_INET, host.c_str(), &a.sin_addr);
+  bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
+  ::close(fd);
+  return ok;
+}
+
+// `git --exec-path`: where git keeps its programs.
+Result<std::string> git_exec_path() {
+  FILE* p = ::popen("git --exec-path 2>/dev/null", "r");
+  if (!p) return Error(Code::io, "unable to run git: {}", std::strerror(errno));
+  char buf[4096];
+  std::string out;
+  while (size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+  int rc = ::pclose(p);
+  while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
+  if (rc != 0 || out.empty()) return Error(Code::io, "git --exec-path failed: is git installed?");
+  return out;
+}
+
+// git daemon, read-only, exporting just this repository.
+class GitDaemon {
+ public:
+  static Result<std::unique_ptr<GitDaemon>> start(const std::string& git_dir, const std::string& host, uint16_t port,
+                                                  const std::string& log) {
+    namespace fs = std::filesystem;
+    fs::path dir = fs::canonical(git_dir);
+    // git-daemon itself, not the `git daemon` wrapper, which would outlive a killed serve
+    // (the wrapper forks the daemon and only the wrapper would get PR_SET_PDEATHSIG).
+    XMAP_ASSIGN(std::string exec_path, git_exec_path());
+    std::string program = exec_path + "/git-daemon";
+    std::vector<std::string> args = {"git-daemon",
+                                     "--reuseaddr",
+                                     "--strict-paths",
+                                     "--export-all",
+                                     "--informative-errors",
+                                     "--base-path=" + dir.parent_path().string(),
+                                     "--listen=" + host,
+                                     "--port=" + std::to_string(port),
+                                     dir.string()};
+    std::vector<char*> argv;
+    for (std::string& s : args) argv.push_back(s.data());
+    argv.push_back(nullptr);
+    // fork and exec rather than posix_spawn: the daemon must die with serve, even when serve is
+    // killed with SIGKILL (PR_SET_PDEATHSIG), and must not inherit serve's blocked SIGINT and
+    // SIGTERM or its ignored SIGPIPE. No thread runs yet, so forking is safe.
+    const pid_t parent = ::getpid();
+    pid_t pid = ::fork();
+    if (pid < 0) return Error(Code::io, "unable to run git daemon: {}", std::strerror(errno));
+    if (pid == 0) {
+      ::prctl(PR_SET_PDEATHSIG, SIGTERM);
+      if (::getppid() != parent) ::_exit(127);
+      sigset_t none;
+      sigemptyset(&none);
+      ::sigprocmask(SIG_SETMASK, &none, nullptr);
+      ::signal(SIGPIPE, SIG_DFL);
+      int in = ::open("/dev/null", O_RDONLY);
+      if (in >= 0) ::dup2(in, 0);
+      if (!log.empty()) {
+        int err = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+        if (err >= 0) ::dup2(err, 2);
+      }
+      // The daemon runs itself (and upload-pack) again for each connection by name.
+      const char* path = std::getenv("PATH");
+      std::string search = exec_path + ":" + (path ? path : "/usr/bin:/bin");
+      ::setenv("PATH", search.c_str(), 1);
+      ::execv(program.c_str(), argv.data());
+      ::_exit(127);
+    }
+    auto d = std::unique_ptr<GitDaemon>(new GitDaemon(pid));
+    d->url = fmt::format("git://{}:{}/{}", host, port, dir.filename().string());
+    for (int i = 0; i < 200; ++i) {  // up to 10 s for it to listen
+      if (accepts(host, port)) return d;
+      int status = 0;
+      if (::waitpid(pid, &status, WNOHANG) == pid) {
+        d->pid_ = 0;
+        return Error(Code::io, "git daemon exited at start (is port {} of {} taken?)", port, host);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return Error(Code::io, "git daemon did not listen on {}:{} within 10 s", host, port);
+  }
+  ~GitDaemon() {
+    if (pid_ <= 0) return;
+    ::kill(pid_, SIGTERM);
+    int status = 0;
+    ::waitpid(pid_, &status, 0);
+  }
+  std::string url;
+
+ private:
+  explicit GitDaemon(pid_t pid) : pid_(pid) {}
+  pid_t pid_;
+};
+
+// The robot as the market sees it. Handlers run on the server's threads; everything that
+// touches the repository or the localiser holds the lock (libgit2 handles are not shared
+// across threads), and the view is brought up to the branch's head before each answer.
+class Robot {
+ public:
+  Robot(Repository repo, std::string agent, std::string git_url, std::unique_ptr<ProductPolicy> policy,
+        size_t max_sample)
+      : repo_(std::move(repo)), agent_(std::move(agent)), git_url_(std::move(git_url)), policy_(std::move(policy)),
+        max_sample_(max_sample) {}
+
+  Result<net::Reply> hello() {
+    std::lock_guard lock(mu_);
+    XMAP_TRY(refresh());
+    nlohmann::json j = {{"protocol", kProtocol}, {"agent", agent_}, {"git", git_url_}, {"head", head_.hex()},
+                        {"format", repo_.format().serialize()}};
+    return reply(j);
+  }
+
+  Result<net::Reply> catalogue() {
+    std::lock_guard lock(mu_);
+    XMAP_TRY(refresh());
+    return reply(catalogue_json(catalogue_));
+  }
+
+  Result<net::Reply> tender(const net::Request& r) {
+    auto t0 = std::chrono::steady_clock::now();
+    XMAP_ASSIGN(Sample sample, decode_sample(r.body, kMaxSampleNodes));
+    std::lock_guard lock(mu_);
+    XMAP_TRY(refresh());
+    if (!offers_) {
+      XMAP_ASSIGN(offers_, OfferMaker::make(repo_, state_));
+    }
+    XMAP_ASSIGN(TenderReply t, offers_->measure(sample));
+    t.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    nlohmann::json j = {{"agent", agent_}, {"offer", t.offer}, {"nodes", t.nodes}, {"localised", t.localised},
+                        {"seconds", t.seconds}};
+    return reply(j);
+  }
+
+  Result<net::Reply> advisories() {
+    std::lock_guard lock(mu_);
+    XMAP_ASSIGN(StoredLedger l, load_ledger(repo_));
+    return reply(advisories_json(agent_, xmap::advisories(l.ledger)));
+  }
+
+  Result<net::Reply> advertisements() {
+    std::lock_guard lock(mu_);
+    XMAP_ASSIGN(StoredLedger l, load_ledger(repo_));
+    return reply(advertisements_json(agent_, xmap::advertisements(l.ledger, 5)));
+  }
+
+  // A buyer says what it bought. Only what this robot sells is recorded: the commit must be one
+  // of its product commits (or its branch's) and only nodes that commit's state holds count.
+  Result<net::Reply> receipt(const net::Request& r) {
+    XMAP_ASSIGN(Receipt rc, parse_receipt(r.body));
+    std::lock_guard lock(mu_);
+    XMAP_TRY(refresh());
+    std::string ref = rc.product.empty() ? "" : std::string(kProductRefs) + product_ref_component(rc.product);
+    XMAP_ASSIGN(auto tip, ref.empty() ? Result<std::optional<Oid>>(std::optional<Oid>(head_)) : repo_.read_ref(ref));
+    bool ours = false;
+    if (tip) {
+      auto anc = repo_.is_ancestor(rc.commit, *tip);
+      ours = anc.ok() && *anc;
+    }
+    if (!ours) return Error(Code::not_found, "{} is no commit of what {} sells as '{}'", rc.commit.short_hex(), agent_, rc.product);
+    XMAP_ASSIGN(CommitInfo info, repo_.read_commit(rc.commit));
+    std::vector<Uuid> sold;
+    for (const Uuid& id : rc.nodes) {
+      XMAP_ASSIGN(auto live, repo_.entry(info.tree, EntryKind::node, id));
+      XMAP_ASSIGN(auto kept, repo_.entry(info.tree, EntryKind::superseded, id));
+      if (live || kept) sold.push_back(id);
+    }
+    Signature who{agent_, agent_ + "@xmap", info.committer.time, 0};
+    XMAP_ASSIGN(Ledger l, update_ledger(repo_, who, fmt::format("sold {} to {}", rc.product.empty() ? "the map" : rc.product, rc.buyer),
+                                        [&](Ledger& ledger) {
+                                          ledger.record_sale(rc.buyer, rc.product, sold);
+                                          return Status::Ok();
+                                        }));
+    (void)l;
+    return reply({{"agent", agent_}, {"recorded", sold.size()}});
+  }
+
+ private:
+  static net::Reply reply(const nlohmann::json& j) {
+    net::Reply r;
+    r.body = net::dump_json(j);
+    return r;
+  }
+
+  // Brings the view to the branch's head: products republished, the localiser rebuilt lazily.
+  Status refresh() {
+    // The ref is read afresh; objects that other processes (xmap trade, record) packed since
+    // are found because libgit2 rescans the packs on a miss.
+    XMAP_ASSIGN(Oid head, repo_.head());
+    if (head == head_ && have_) return Status::Ok();
+    XMAP_ASSIGN(CommitInfo info, repo_.read_commit(head));
+    XMAP_ASSIGN(catalogue_, own_catalogue(repo_, *policy_, agent_));
+    head_ = head;
+    state_ = info.tree;
+    offers_.reset();
+    have_ = true;
+    return Status::Ok();
+  }
+
+  std::mutex mu_;
+  Repository repo_;
+  std::string agent_, git_url_;
+  std::unique_ptr<ProductPolicy> policy_;
+  size_t max_sample_;
+  bool have_ = false;
+  Oid head_, state_;
+  Catalogue catalogue_;
+  std::unique_ptr<OfferMaker> offers_;
+};
+
+Status write_ready_file(const std::string& path, const std::string& text) {
+  std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    f << text;
+    if (!f) return Error(Code::io, "unable to write '{}'", tmp);
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) return Error(Code::io, "unable to write '{}': {}", path, ec.message());
+  return Status::Ok();
+}
+
+int run_serve(Context& ctx, const ServeArgs& a) {
+  // HOST:PORT, where port 0 (any free port) is allowed, unlike a peer's address.
+  size_t colon = a.listen.rfind(':');
+  std::string host = colon == std::string::npos ? a.listen : a.listen.substr(0, colon);
+  unsigned port = 0;
+  if (colon != std::string::npos) {
+    std::string_view digits = std::string_view(a.listen).substr(colon + 1);
+    auto [p, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), port);
+    if (ec != std::errc() || p != digits.data() + digits.size() || port > 65535)
+      return report(ctx, Error(Code::invalid, "--listen '{}' has no valid port", a.listen));
+  }
+  if (a.git_port < 0 || a.git_port > 65535)
+    return report(ctx, Error(Code::invalid, "--git-port {} is not a port", a.git_port));
+  if (a.timeout_ms <= 0) return report(ctx, Error(Code::invalid, "--timeout must be positive"));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  std::string agent = resolve_agent(repo, a.agent);
+  if (!valid_agent_name(agent))
+    return report(ctx, Error(Code::invalid, "bad agent name '{}' (want [A-Za-z0-9._-]{{1,64}})", agent));
+  XMAP_ASSIGN_OR_REPORT(auto policy, repo_product_policy(repo));
+  if (!repo.format().vocabulary)
+    return report(ctx, Error(Code::invalid, "this map has no place vocabulary: sellers measure tenders with the "
+                                            "localiser (make the map with xmap init --vocabulary)"));
+
+  // Signals are taken by sigwait below, never by a handler thread.
+  sigset_t stop;
+  sigemptyset(&stop);
+  sigaddset(&stop, SIGINT);
+  sigaddset(&stop, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &stop, nullptr);
+  ::signal(SIGPIPE, SIG_IGN);  // a peer that hangs up costs its connection, not the robot
+
+  uint16_t gport = static_cast<uint16_t>(a.git_port);
+  if (gport == 0) {
+    XMAP_ASSIGN_OR_REPORT(gport, free_port(host));
+  }
+  XMAP_ASSIGN_OR_REPORT(auto daemon, GitDaemon::start(repo.git_dir(), host, gport, a.log));
+
+  std::shared_ptr<std::ofstream> log;
+  if (!a.log.empty()) log = std::make_shared<std::ofstream>(a.log, std::ios::app);
+  std::mutex log_mu;
+  net::Logger logger = [log, &log_mu, agent](std::string_view line) {
+    if (!log) return;
+    std::lock_guard lock(log_mu);
+    *log << agent << ": " << line << "\n";
+    log->flush();
+  };
+  net::Limits limits;
+  limits.max_request_bytes = std::max(a.max_sample, kMaxReceiptBytes) + 65536;
+  limits.read_timeout = limits.write_timeout = std::chrono::milliseconds(a.timeout_ms);
+  XMAP_ASSIGN_OR_REPORT(auto server, net::Server::listen(host, static_cast<uint16_t>(port), limits, logger));
+  auto robot = std::make_shared<Robot>(std::move(repo), agent, daemon->url, std::move(policy), a.max_sample);
+  server->handle("GET", kPathHello, 0, [robot](const net::Request&) { return robot->hello(); });
+  server->handle("GET", kPathCatalogue, 0, [robot](const net::Request&) { return robot->catalogue(); });
+  server->handle("POST", kPathTender, a.max_sample, [robot](const net::Request& r) { return robot->tender(r); });
+  server->handle("GET", kPathAdvisories, 0, [robot](const net::Request&) { return robot->advisories(); });
+  server->handle("GET", kPathAdvertisements, 0, [robot](const net::Request&) { return robot->advertisements(); });
+  server->handle("POST", kPathReceipt, kMaxReceiptBytes, [robot](const net::Request& r) { return robot->receipt(r); });
+  if (Status s = server->start(); !s.ok()) return report(ctx, s);
+
+  nlohmann::json ready = {{"agent", agent},
+                          {"market", fmt::format("http://{}:{}", host, server->port())},
+                          {"git", daemon->url},
+                          {"pid", ::getpid()}};
+  std::string line = ready.dump() + "\n";
+  *ctx.out << line << std::flush;
+  if (!a.ready_file.empty())
+    if (Status s = write_ready_file(a.ready_file, line); !s.ok()) return report(ctx, s);
+
+  int sig = 0;
+  sigwait(&stop, &sig);
+  server->stop();
+  // What the robot served, for the operator (and the fleet's CPU-per-state figures).
+  nlohmann::json counters = nlohmann::json::object();
+  for (const auto& [path, c] : server->counters())
+    counters[path] = {{"requests", c.requests}, {"refused", c.refused}, {"bytes_in", c.bytes_in},
+                      {"bytes_out", c.bytes_out}, {"cpu_seconds", c.cpu_seconds}};
+  logger(fmt::format("stopping on signal {}: {}", sig, counters.dump()));
+  if (!a.ready_file.empty()) {
+    std::error_code ec;
+    std::filesystem::remove(a.ready_file, ec);
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+void setup_serve(CLI::App& app, Context& ctx) {
+  auto a = std::make_shared<ServeArgs>();
+  CLI::App* cmd = app.add_subcommand("serve", "Serve this robot's map and market endpoint to peers");
+  cmd->add_option("--listen", a->listen, "HOST:PORT of the market endpoint (port 0: any free port)");
+  cmd->add_option("--git-port", a->git_port, "Port of git daemon on the same host (0: any free port)");
+  cmd->add_option("--ready-file", a->ready_file, "Write the ready line to this file once serving");
+  cmd->add_option("--agent", a->agent, "This robot's name (default: xmap.agent)");
+  cmd->add_option("--log", a->log, "Append refusals and git daemon's messages to this file");
+  cmd->add_option("--timeout", a->timeout_ms, "Milliseconds a peer may keep the endpoint waiting");
+  cmd->add_option("--max-sample", a->max_sample, "Largest sample accepted for a tender, in bytes");
+  cmd->callback([a, &ctx] { ctx.exit_code = run_serve(ctx, *a); });
+}
+
+}  // namespace xmap::cli
