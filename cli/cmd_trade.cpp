@@ -268,15 +268,7 @@ int run_trade(Context& ctx, const TradeArgs& a) {
         }
         for (const CatalogueItem& i : cat->items)
           if (i.product == w->product) item = i;
-        if (!item) {
-          // Out of stock: the trade with this seller was worth nothing for this product.
-          Measurement m;
-          m.trade = trade;
-          m.seller = partner;
-          m.product = w->product;
-          measured.push_back(m);
-          continue;
-        }
+        if (!item) continue;  // out of stock: nothing bought, nothing learnt of the seller
       }
       auto bought = buy(ctx, s->hello, item, commit);
       if (!bought.ok()) {

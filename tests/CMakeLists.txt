@@ -13,3 +13,9 @@ add_test(NAME example-two-robots
   COMMAND bash -c "rm -rf '${example_dir}' && exec bash '${PROJECT_SOURCE_DIR}/examples/two-robots.sh' '${example_dir}'")
 # It exits non-zero if the robots do not converge, or any step fails.
 set_tests_properties(example-two-robots PROPERTIES ENVIRONMENT "XMAP=$<TARGET_FILE:xmap_exe>")
+
+# The scripted trade loop: three robots as separate xmap serve processes trade over 127.0.0.1.
+set(trade_loop_dir ${CMAKE_CURRENT_BINARY_DIR}/example-trade-loop)
+add_test(NAME example-trade-loop
+  COMMAND bash -c "rm -rf '${trade_loop_dir}' && exec bash '${PROJECT_SOURCE_DIR}/examples/trade-loop.sh' '${trade_loop_dir}' 2")
+set_tests_properties(example-trade-loop PROPERTIES ENVIRONMENT "XMAP=$<TARGET_FILE:xmap_exe>" TIMEOUT 600)
