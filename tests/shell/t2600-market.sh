@@ -209,6 +209,42 @@ test_expect_success 'a peer whose map has another vocabulary is refused by name'
 	grep "^error: no seller answered the tender" err
 '
 
+test_expect_success 'CENTRAL: robots trade through one bare repository behind git daemon' '
+	xmap init central.xmap >/dev/null &&
+	port=$(python3 -c "import socket; s=socket.socket(); s.bind((\"127.0.0.1\", 0)); print(s.getsockname()[1])") &&
+	git daemon --reuseaddr --base-path="$TRASH" --export-all --enable=receive-pack \
+		--listen=127.0.0.1 --port=$port --pid-file="$TRASH/central.pid" --detach &&
+	for i in $(seq 25); do
+		git ls-remote "git://127.0.0.1:$port/central.xmap" >/dev/null 2>&1 && break
+		sleep 0.2
+	done &&
+	url=git://127.0.0.1:$port/central.xmap &&
+	xmap -C robot2.xmap trade --strategy central "$url" --json >c2.json &&
+	xmap -C robot3.xmap trade --strategy central "$url" --json >c3.json &&
+	xmap -C robot2.xmap trade --strategy central "$url" --json >c2b.json &&
+	kill "$(cat central.pid)" &&
+	test "$(json_get c3.json "j[\"strategy\"]")" = central &&
+	# All three hold one history: robot3 merged what robot2 pushed and pushed the result.
+	test "$(git -C central.xmap rev-parse main)" = "$(git -C robot2.xmap rev-parse main)" &&
+	test "$(git -C central.xmap rev-parse main)" = "$(git -C robot3.xmap rev-parse main)" &&
+	test "$(json_get c3.json "j[\"objects\"] > 0")" = true &&
+	xmap -C central.xmap fsck >/dev/null &&
+	test_must_fail --code=1 xmap -C robot2.xmap trade --strategy central "$url" "$(market robot1)" 2>err &&
+	grep "exactly one server" err
+'
+
+test_expect_success 'a robot without street labels names its products by clusters of visual words' '
+	git clone -q --bare robot1.xmap words.xmap &&
+	git -C words.xmap config xmap.market.policy words &&
+	xmap -C words.xmap market catalogue --json >words.json &&
+	test "$(json_get words.json "j[\"policy\"]")" = words &&
+	json_get words.json "[p[\"product\"] for p in j[\"products\"]]" >wp &&
+	grep "\"words/2/[0-9]*\"" wp &&
+	git -C words.xmap config xmap.market.level 9 &&
+	test_must_fail --code=1 xmap -C words.xmap market catalogue 2>err &&
+	grep "xmap.market.level 9 is not below" err
+'
+
 test_expect_success 'beliefs, purchases and sales survive kill -9 and a restart' '
 	xmap -C robot1.xmap market beliefs --json >before1.json &&
 	xmap -C robot1.xmap market advise --json >sales-before.json &&
