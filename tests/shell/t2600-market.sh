@@ -116,6 +116,16 @@ test_expect_success 'a window shopper buys the current product and its neighbour
 	test "$(json_get w.json "j[\"explored\"]")" = true
 '
 
+test_expect_success 'a shopper on recommendation also buys what the favourite seller sells best' '
+	# robot3 bought ALPHA/01 from robot1 (its advisory: robot1 is its favourite for ALPHA/01),
+	# and robot1 advertises ALPHA/01 as its best seller.
+	xmap -C robot2.xmap trade "$(market robot1)" "$(market robot3)" --shopping recommend \
+		--product ALPHA/01 --json >r.json &&
+	test "$(json_get r.json "j[\"wants\"][0]")" = "{\"product\": \"ALPHA/01\", \"seller\": null}" &&
+	test "$(json_get r.json "j[\"wants\"][1:]")" = "[{\"product\": \"ALPHA/01\", \"seller\": \"robot1\"}]" &&
+	test "$(json_get r.json "j[\"states\"][\"advising\"][\"bytes_received\"] > 0")" = true
+'
+
 test_expect_success 'the sample never sends more than its budget, measured on the wire' '
 	port=$(market robot2 | sed "s/.*://") &&
 	{ xmap proxy --to "$port" --ready-file "$TRASH/proxy.ready" >proxy.out 2>&1 </dev/null 5>&- & } &&
