@@ -919,7 +919,7 @@ TEST(Proxy, ManyConnectionsAtOnce) {
 
 // Runs a command, returning its exit status; output to `out`.
 int run(const std::string& cmd, std::string* out = nullptr) {
-  std::string full = cmd + " 2>&1";
+  std::string full = "{ " + cmd + "; } 2>&1";
   FILE* f = ::popen(full.c_str(), "r");
   if (!f) return -1;
   std::string s;
@@ -941,8 +941,9 @@ TEST(Proxy, CarriesGitDaemonProtocol) {
   std::filesystem::create_directories(dir / "base");
   std::string d = dir.string();
   std::string env = fmt::format(
-      "env HOME='{0}' GIT_CONFIG_NOSYSTEM=1 GIT_AUTHOR_NAME=t GIT_AUTHOR_EMAIL=t@x GIT_COMMITTER_NAME=t "
-      "GIT_COMMITTER_EMAIL=t@x GIT_AUTHOR_DATE='@1700000000 +0000' GIT_COMMITTER_DATE='@1700000000 +0000' ",
+      // Exported for every command of the chain (a fresh machine has no git identity).
+      "export HOME='{0}' GIT_CONFIG_NOSYSTEM=1 GIT_AUTHOR_NAME=t GIT_AUTHOR_EMAIL=t@x GIT_COMMITTER_NAME=t "
+      "GIT_COMMITTER_EMAIL=t@x GIT_AUTHOR_DATE='@1700000000 +0000' GIT_COMMITTER_DATE='@1700000000 +0000'; ",
       d);
   ASSERT_EQ(run(env + fmt::format("git init -q -b main '{0}/work' && cd '{0}/work' && echo map > f && "
                                   "git add f && git commit -q -m one && git clone -q --bare . '{0}/base/repo.git'",
