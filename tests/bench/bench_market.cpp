@@ -362,11 +362,6 @@ Tender tender_part(const std::string& xmap, const bench::TempDir& tmp, uint64_t 
   return t;
 }
 
-struct ObjectSizes {
-  uint64_t count = 0, size = 0, disk = 0;
-  std::map<std::string, std::array<uint64_t, 3>> by_type;  // count, size, disk
-};
-
 // The ids of every object `repo` holds, reachable or not.
 std::set<std::string> all_objects(const std::string& repo) {
   std::string out = bench::run_ok({.argv = bench::git_argv(repo, {"cat-file", "--batch-all-objects",
@@ -380,53 +375,27 @@ std::set<std::string> all_objects(const std::string& repo) {
 }
 
 // Sizes of the objects reachable from `commit` in `repo` that are not in `held`.
-ObjectSizes new_objects(const std::string& repo, const std::string& commit, const std::set<std::string>& held,
-                        const std::string& scratch) {
+bench::ObjectSizes new_objects(const std::string& repo, const std::string& commit,
+                               const std::set<std::string>& held, const std::string& scratch) {
   std::string listed =
       bench::run_ok({.argv = bench::git_argv(repo, {"rev-list", "--objects", "--no-object-names", commit}),
                      .capture = true})
           .out;
   std::string wanted;
-  uint64_t lines = 0;
   std::istringstream in(listed);
   for (std::string id; in >> id;)
-    if (!held.count(id)) {
-      wanted += id + "\n";
-      ++lines;
-    }
+    if (!held.count(id)) wanted += id + "\n";
   const std::string list = scratch + "/new-objects.txt";
   bench::write_file(list, wanted);
-  std::string out = bench::run_ok({.argv = bench::git_argv(repo, {"cat-file",
-                                                                  "--batch-check=%(objecttype) %(objectsize) "
-                                                                  "%(objectsize:disk)"}),
-                                   .stdin_path = list,
-                                   .capture = true})
-                        .out;
+  bench::ObjectSizes s = bench::describe_objects(repo, list);
   std::filesystem::remove(list);
-  ObjectSizes s;
-  std::istringstream sizes(out);
-  std::string type;
-  uint64_t size = 0, disk = 0;
-  while (sizes >> type >> size >> disk) {
-    if (type != "commit" && type != "tree" && type != "blob" && type != "tag")
-      throw bench::Error(fmt::format("git cat-file --batch-check said '{}'", type));
-    ++s.count;
-    s.size += size;
-    s.disk += disk;
-    auto& t = s.by_type[type];
-    ++t[0];
-    t[1] += size;
-    t[2] += disk;
-  }
-  if (s.count != lines || s.count == 0)
-    throw bench::Error(fmt::format("git cat-file described {} of the {} new objects", s.count, lines));
   return s;
 }
 
 struct Purchase {
   uint64_t bytes = 0, objects = 0, nodes = 0;
   double seconds = 0;
-  ObjectSizes brought;
+  bench::ObjectSizes brought;
   uint64_t git_pack = 0;  // reference: git pack-objects of the same range on the seller
   double ratio() const { return double(bytes) / double(brought.size); }
 };

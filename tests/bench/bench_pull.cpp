@@ -138,41 +138,12 @@ int free_port() {
   return ntohs(addr.sin_port);
 }
 
-struct ObjectSizes {
-  uint64_t count = 0, size = 0, disk = 0;
-  std::map<std::string, std::array<uint64_t, 3>> by_type;  // count, size, disk
-};
-
 // Sizes of the objects reachable from `repo`'s main and not from `since`, as `repo` holds them.
-ObjectSizes new_objects(const std::string& repo, const std::string& since, const std::string& scratch) {
+bench::ObjectSizes new_objects(const std::string& repo, const std::string& since, const std::string& scratch) {
   std::string list = scratch + "/new-objects.txt";
   bench::run_ok({.argv = bench::git_argv(repo, {"rev-list", "--objects", "--no-object-names", "main", "^" + since}),
                  .stdout_path = list});
-  std::string out = bench::run_ok({.argv = bench::git_argv(repo, {"cat-file",
-                                                                  "--batch-check=%(objecttype) %(objectsize) "
-                                                                  "%(objectsize:disk)"}),
-                                   .stdin_path = list,
-                                   .capture = true})
-                        .out;
-  ObjectSizes s;
-  std::istringstream in(out);
-  std::string type;
-  uint64_t size = 0, disk = 0;
-  while (in >> type >> size >> disk) {
-    if (type != "commit" && type != "tree" && type != "blob" && type != "tag")
-      throw bench::Error(fmt::format("git cat-file --batch-check said '{}'", type));
-    ++s.count;
-    s.size += size;
-    s.disk += disk;
-    auto& t = s.by_type[type];
-    ++t[0];
-    t[1] += size;
-    t[2] += disk;
-  }
-  std::string listed = bench::read_file(list);
-  uint64_t lines = uint64_t(std::count(listed.begin(), listed.end(), '\n'));
-  if (s.count != lines || s.count == 0)
-    throw bench::Error(fmt::format("git cat-file described {} of the {} objects rev-list listed", s.count, lines));
+  bench::ObjectSizes s = bench::describe_objects(repo, list);
   std::filesystem::remove(list);
   return s;
 }
@@ -250,7 +221,7 @@ int run(int argc, char** argv) {
   if (rev(b, "main^") != a_main) throw bench::Error("B's new commit is not on top of A's main");
 
   // What the pull should carry: the objects of B not reachable from A's main.
-  ObjectSizes want = new_objects(b, a_main, tmp.path());
+  bench::ObjectSizes want = new_objects(b, a_main, tmp.path());
   // For reference: the thin pack git itself would build for that range (as upload-pack does).
   std::string input = tmp / "revs.txt", pack = tmp / "thin.pack";
   bench::write_file(input, fmt::format("{}\n^{}\n", b_main, a_main));

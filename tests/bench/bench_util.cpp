@@ -1,5 +1,7 @@
 #include "bench_util.h"
 
+#include <sstream>
+
 #include <fcntl.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -298,6 +300,35 @@ int guarded_main(int argc, char** argv, int (*run)(int, char**)) {
     fmt::print(stderr, "error: {}\n", e.what());
     return kExitError;
   }
+}
+
+
+ObjectSizes describe_objects(const std::string& repo, const std::string& list) {
+  std::string out = run_ok({.argv = git_argv(repo, {"cat-file", "--batch-check=%(objecttype) %(objectsize) "
+                                                                "%(objectsize:disk)"}),
+                            .stdin_path = list,
+                            .capture = true})
+                        .out;
+  ObjectSizes s;
+  std::istringstream in(out);
+  std::string type;
+  uint64_t size = 0, disk = 0;
+  while (in >> type >> size >> disk) {
+    if (type != "commit" && type != "tree" && type != "blob" && type != "tag")
+      throw Error(fmt::format("git cat-file --batch-check said '{}'", type));
+    ++s.count;
+    s.size += size;
+    s.disk += disk;
+    auto& t = s.by_type[type];
+    ++t[0];
+    t[1] += size;
+    t[2] += disk;
+  }
+  std::string listed = read_file(list);
+  uint64_t lines = uint64_t(std::count(listed.begin(), listed.end(), '\n'));
+  if (s.count != lines || s.count == 0)
+    throw Error(fmt::format("git cat-file described {} of the {} objects listed", s.count, lines));
+  return s;
 }
 
 }  // namespace bench

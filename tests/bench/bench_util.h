@@ -2,11 +2,13 @@
 // a temporary directory, node generation and the small-node map builder.
 #pragma once
 
+#include <array>
 #include <chrono>
 #include <cstdint>
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <map>
 #include <string_view>
 #include <vector>
 
@@ -140,5 +142,17 @@ std::vector<double> time_runs(const Spawn& spawn, int reps);
 // Runs `run`, turning an exception into "error: ..." on stderr and kExitError: every
 // benchmark's main.
 int guarded_main(int argc, char** argv, int (*run)(int, char**));
+
+
+// Sizes of git objects: how many, their sizes (as `git cat-file` gives them uncompressed) and
+// their sizes as stored in `repo`, in all and by type.
+struct ObjectSizes {
+  uint64_t count = 0, size = 0, disk = 0;
+  std::map<std::string, std::array<uint64_t, 3>> by_type;  // count, size, disk
+};
+// Describes every object listed (one id a line) in the file `list` with `git cat-file
+// --batch-check` in `repo`; throws when git names a type that is not an object's, or describes
+// another number of objects than `list` holds, or none.
+ObjectSizes describe_objects(const std::string& repo, const std::string& list);
 
 }  // namespace bench
