@@ -176,11 +176,17 @@ Status drive_foray(Context& ctx, const ForayInput& in, const ForayTables& tables
   std::mutex read_mu;
   std::condition_variable read_cv;
   size_t read_turn = 0;
+  // Frames are made on several threads, so failures can come in any order; the one reported
+  // is that of the earliest frame, as a sequential reader would have met it.
   Status failure;
+  size_t failure_at = std::numeric_limits<size_t>::max();
   std::mutex fail_mu;
-  auto fail = [&](Status s) {
+  auto fail = [&](size_t i, Status s) {
     std::lock_guard lock(fail_mu);
-    if (failure.ok()) failure = std::move(s);
+    if (i < failure_at) {
+      failure_at = i;
+      failure = std::move(s);
+    }
   };
   struct Made {
     vision::ForayFrame frame;
@@ -195,7 +201,7 @@ Status drive_foray(Context& ctx, const ForayInput& in, const ForayTables& tables
       ++read_turn;
       read_cv.notify_all();
       if (!more.ok()) {
-        fail(more.status());
+        fail(i, more.status());
         return std::nullopt;
       }
       if (!*more) return std::nullopt;
@@ -203,7 +209,7 @@ Status drive_foray(Context& ctx, const ForayInput& in, const ForayTables& tables
     vision::Intrinsics k = tables.camera_given ? tables.camera : vision::Intrinsics::guess(gray.cols, gray.rows);
     auto depth = frame_depth(in, name, gray, k, baseline);
     if (!depth.ok()) {
-      fail(depth.status());
+      fail(i, depth.status());
       return std::nullopt;
     }
     Made m;
@@ -217,7 +223,7 @@ Status drive_foray(Context& ctx, const ForayInput& in, const ForayTables& tables
     if (!tables.odometry.empty()) {
       auto it = tables.odometry.find(f.name);
       if (it == tables.odometry.end()) {
-        fail(Error(Code::invalid, "'{}' has no line for frame '{}'", in.odometry, f.name));
+        fail(i, Error(Code::invalid, "'{}' has no line for frame '{}'", in.odometry, f.name));
         return false;
       }
       if (i > 0) f.odometry = it->second;
