@@ -51,6 +51,7 @@ find_package(nlohmann_json 3.11 REQUIRED)
 find_package(simdjson REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(ZLIB REQUIRED)
+find_package(yaml-cpp 0.7 REQUIRED)
 find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc features2d calib3d imgcodecs videoio)
 
 add_subdirectory(libxmap)

@@ -48,8 +48,9 @@ add_library(xmap_cli_vision STATIC
   cmd_world.cpp
   cmd_localise.cpp
   foray.cpp
-  record_frames.cpp)
-target_link_libraries(xmap_cli_vision PUBLIC xmap_cli xmap_vision_io xmap_world PRIVATE xmap_warnings)
+  record_frames.cpp
+  cmd_fleet.cpp)
+target_link_libraries(xmap_cli_vision PUBLIC xmap_cli xmap_vision_io xmap_world xmap_fleet PRIVATE xmap_warnings)
 
 add_executable(xmap_exe main.cpp)
 set_target_properties(xmap_exe PROPERTIES OUTPUT_NAME xmap RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

@@ -1,5 +1,5 @@
 // xmap market: each step of a trade by hand, so that a shell script can run a trade loop
-// against real peers: sample, tender, catalogue, advise, buy, beliefs.
+// against real peers: sample, tender, catalogue, advise, buy, beliefs, publish.
 #include <fstream>
 #include <iterator>
 
@@ -111,6 +111,18 @@ int run_catalogue(Context& ctx, const MarketArgs& a) {
   if (a.json) return print_json(ctx, catalogue_json(c));
   for (const CatalogueItem& i : c.items)
     *ctx.out << fmt::format("{} {} {}\n", i.product.empty() ? "-" : i.product, i.nodes, i.commit.short_hex());
+  return kExitOk;
+}
+
+// publish: freezes what `xmap serve --published` serves (the map's commit and the ledger's).
+int run_publish(Context& ctx, const MarketArgs& a) {
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(auto policy, repo_product_policy(repo));
+  XMAP_ASSIGN_OR_REPORT(Published p, publish_for_serving(repo, *policy, resolve_agent(repo, a.agent)));
+  if (a.json)
+    return print_json(ctx, {{"head", p.head.hex()}, {"ledger", p.ledger ? nlohmann::json(p.ledger->hex()) : nlohmann::json()}});
+  *ctx.out << fmt::format("published {}{}\n", p.head.short_hex(),
+                          p.ledger ? fmt::format(" (ledger {})", p.ledger->short_hex()) : std::string());
   return kExitOk;
 }
 
@@ -257,6 +269,13 @@ void setup_market(CLI::App& app, Context& ctx) {
     sub->add_option("PRODUCT", a->product, "The product (default: the whole map)");
     common(sub, a);
     sub->callback([a, &ctx] { ctx.exit_code = run_buy(ctx, *a); });
+  }
+  {
+    auto a = std::make_shared<MarketArgs>();
+    CLI::App* sub = cmd->add_subcommand("publish", "Book sales, freeze the map and ledger xmap serve --published serves");
+    sub->add_option("--agent", a->agent, "This robot's name (default: xmap.agent)");
+    sub->add_flag("--json", a->json, "Print JSON");
+    sub->callback([a, &ctx] { ctx.exit_code = run_publish(ctx, *a); });
   }
   {
     auto a = std::make_shared<MarketArgs>();

@@ -36,6 +36,8 @@ struct ServeArgs {
   std::string log;
   int timeout_ms = 5000;
   size_t max_sample = kMaxSampleBytes;
+  bool published = false;  // serve what `xmap market publish` froze, not the live branch
+  std::string git_url;     // the git URL told to peers (a proxy's), default git daemon's
 };
 
 // A free TCP port on `host` (the kernel's choice), for git daemon, which cannot report one.
@@ -166,15 +168,16 @@ class GitDaemon {
 class Robot {
  public:
   Robot(Repository repo, std::string agent, std::string git_url, std::unique_ptr<ProductPolicy> policy,
-        size_t max_sample)
+        size_t max_sample, bool published)
       : repo_(std::move(repo)), agent_(std::move(agent)), git_url_(std::move(git_url)), policy_(std::move(policy)),
-        max_sample_(max_sample) {}
+        max_sample_(max_sample), published_(published) {}
 
   Result<net::Reply> hello() {
     std::lock_guard lock(mu_);
     XMAP_TRY(refresh());
     nlohmann::json j = {{"protocol", kProtocol}, {"agent", agent_}, {"git", git_url_}, {"head", head_.hex()},
                         {"format", repo_.format().serialize()}};
+    if (published_) j["ref"] = kPublishedHeadRef;
     return reply(j);
   }
 
@@ -194,20 +197,22 @@ class Robot {
     }
     XMAP_ASSIGN(TenderReply t, offers_->measure(sample));
     t.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    nlohmann::json j = {{"agent", agent_}, {"offer", t.offer}, {"nodes", t.nodes}, {"localised", t.localised},
-                        {"seconds", t.seconds}};
+    nlohmann::json j = {{"agent", agent_}, {"offer", t.offer}, {"nodes", t.nodes}, {"localised", t.localised}};
+    // Serving what was published, replies are repeatable to the byte: the time taken, which
+    // varies from run to run, is left out.
+    if (!published_) j["seconds"] = t.seconds;
     return reply(j);
   }
 
   Result<net::Reply> advisories() {
     std::lock_guard lock(mu_);
-    XMAP_ASSIGN(StoredLedger l, load_ledger(repo_));
+    XMAP_ASSIGN(StoredLedger l, load_ledger(repo_, ledger_ref()));
     return reply(advisories_json(agent_, xmap::advisories(l.ledger)));
   }
 
   Result<net::Reply> advertisements() {
     std::lock_guard lock(mu_);
-    XMAP_ASSIGN(StoredLedger l, load_ledger(repo_));
+    XMAP_ASSIGN(StoredLedger l, load_ledger(repo_, ledger_ref()));
     return reply(advertisements_json(agent_, xmap::advertisements(l.ledger, 5)));
   }
 
@@ -232,6 +237,10 @@ class Robot {
       XMAP_ASSIGN(auto kept, repo_.entry(info.tree, EntryKind::superseded, id));
       if (live || kept) sold.push_back(id);
     }
+    if (published_) {  // booked at the next publication, in a fixed order
+      XMAP_TRY(journal_sale(repo_, rc.buyer, rc.product, sold));
+      return reply({{"agent", agent_}, {"recorded", sold.size()}});
+    }
     Signature who{agent_, agent_ + "@xmap", info.committer.time, 0};
     XMAP_ASSIGN(Ledger l, update_ledger(repo_, who, fmt::format("sold {} to {}", rc.product.empty() ? "the map" : rc.product, rc.buyer),
                                         [&](Ledger& ledger) {
@@ -249,14 +258,26 @@ class Robot {
     return r;
   }
 
-  // Brings the view to the branch's head: products republished, the localiser rebuilt lazily.
+  // Advisories and advertisements come from the published ledger when serving what was
+  // published: the sales of a round are then told only from the next publication on.
+  std::string ledger_ref() const { return published_ ? kPublishedLedgerRef : kLedgerRef; }
+
+  // The commit served: the branch's head, or what was last published.
+  Result<Oid> served() const {
+    if (!published_) return repo_.head();
+    XMAP_ASSIGN(auto p, repo_.read_ref(kPublishedHeadRef));
+    if (!p) return Error(Code::not_found, "nothing is published yet (xmap market publish)");
+    return *p;
+  }
+
+  // Brings the view to the served commit: products republished, the localiser rebuilt lazily.
   Status refresh() {
     // The ref is read afresh; objects that other processes (xmap trade, record) packed since
     // are found because libgit2 rescans the packs on a miss.
-    XMAP_ASSIGN(Oid head, repo_.head());
+    XMAP_ASSIGN(Oid head, served());
     if (head == head_ && have_) return Status::Ok();
     XMAP_ASSIGN(CommitInfo info, repo_.read_commit(head));
-    XMAP_ASSIGN(catalogue_, own_catalogue(repo_, *policy_, agent_));
+    XMAP_ASSIGN(catalogue_, own_catalogue(repo_, *policy_, agent_, head));
     head_ = head;
     state_ = info.tree;
     offers_.reset();
@@ -269,6 +290,7 @@ class Robot {
   std::string agent_, git_url_;
   std::unique_ptr<ProductPolicy> policy_;
   size_t max_sample_;
+  bool published_;
   bool have_ = false;
   Oid head_, state_;
   Catalogue catalogue_;
@@ -307,6 +329,12 @@ int run_serve(Context& ctx, const ServeArgs& a) {
   if (!valid_agent_name(agent))
     return report(ctx, Error(Code::invalid, "bad agent name '{}' (want [A-Za-z0-9._-]{{1,64}})", agent));
   XMAP_ASSIGN_OR_REPORT(auto policy, repo_product_policy(repo));
+  if (a.published) {
+    XMAP_ASSIGN_OR_REPORT(auto p, repo.read_ref(kPublishedHeadRef));
+    if (!p) return report(ctx, Error(Code::invalid, "--published: nothing is published yet (run xmap market publish)"));
+  }
+  if (!a.git_url.empty() && a.git_url.rfind("git://", 0) != 0)
+    return report(ctx, Error(Code::invalid, "--git-url '{}' is not a git:// URL", a.git_url));
   if (!repo.format().vocabulary)
     return report(ctx, Error(Code::invalid, "this map has no place vocabulary: sellers measure tenders with the "
                                             "localiser (make the map with xmap init --vocabulary)"));
@@ -338,7 +366,8 @@ int run_serve(Context& ctx, const ServeArgs& a) {
   limits.max_request_bytes = std::max(a.max_sample, kMaxReceiptBytes) + 65536;
   limits.read_timeout = limits.write_timeout = std::chrono::milliseconds(a.timeout_ms);
   XMAP_ASSIGN_OR_REPORT(auto server, net::Server::listen(host, static_cast<uint16_t>(port), limits, logger));
-  auto robot = std::make_shared<Robot>(std::move(repo), agent, daemon->url, std::move(policy), a.max_sample);
+  const std::string git_url = a.git_url.empty() ? daemon->url : a.git_url;
+  auto robot = std::make_shared<Robot>(std::move(repo), agent, git_url, std::move(policy), a.max_sample, a.published);
   server->handle("GET", kPathHello, 0, [robot](const net::Request&) { return robot->hello(); });
   server->handle("GET", kPathCatalogue, 0, [robot](const net::Request&) { return robot->catalogue(); });
   server->handle("POST", kPathTender, a.max_sample, [robot](const net::Request& r) { return robot->tender(r); });
@@ -349,7 +378,8 @@ int run_serve(Context& ctx, const ServeArgs& a) {
 
   nlohmann::json ready = {{"agent", agent},
                           {"market", fmt::format("http://{}:{}", host, server->port())},
-                          {"git", daemon->url},
+                          {"git", git_url},
+                          {"daemon", daemon->url},
                           {"pid", ::getpid()}};
   std::string line = ready.dump() + "\n";
   *ctx.out << line << std::flush;
@@ -384,6 +414,8 @@ void setup_serve(CLI::App& app, Context& ctx) {
   cmd->add_option("--log", a->log, "Append refusals and git daemon's messages to this file");
   cmd->add_option("--timeout", a->timeout_ms, "Milliseconds a peer may keep the endpoint waiting");
   cmd->add_option("--max-sample", a->max_sample, "Largest sample accepted for a tender, in bytes");
+  cmd->add_flag("--published", a->published, "Serve what xmap market publish froze, not the live branch");
+  cmd->add_option("--git-url", a->git_url, "The git URL told to peers (e.g. a proxy's; default: git daemon's)");
   cmd->callback([a, &ctx] { ctx.exit_code = run_serve(ctx, *a); });
 }
 

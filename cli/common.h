@@ -83,6 +83,7 @@ void setup_trade(CLI::App&, Context&);
 void setup_proxy(CLI::App&, Context&);
 void setup_vocab(CLI::App&, Context&);
 void setup_world(CLI::App&, Context&);
+void setup_fleet(CLI::App&, Context&);
 void setup_localise(CLI::App&, Context&);
 
 // Resolves REV (default HEAD) to a commit.

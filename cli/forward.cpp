@@ -61,6 +61,9 @@ void setup_forward_vocab(CLI::App& app, Context& ctx) {
 void setup_forward_world(CLI::App& app, Context& ctx) {
   setup_forward(app, ctx, "world", "Make a street world and drive forays through it");
 }
+void setup_forward_fleet(CLI::App& app, Context& ctx) {
+  setup_forward(app, ctx, "fleet", "Run whole fleets of robots as repeatable state machines");
+}
 void setup_forward_localise(CLI::App& app, Context& ctx) {
   setup_forward(app, ctx, "localise", "Localise a foray's frames against the map, recording nothing")
       ->alias("localize");

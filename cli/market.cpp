@@ -1,6 +1,14 @@
 #include "market.h"
 
+#include <fcntl.h>
 #include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cstring>
+#include <filesystem>
+#include <sstream>
+#include <tuple>
 
 #include <charconv>
 #include <cmath>
@@ -39,16 +47,110 @@ Result<nlohmann::json> get_json(net::Client& client, const char* path) {
 
 }  // namespace
 
-Result<StoredLedger> load_ledger(const Repository& repo) {
-  XMAP_ASSIGN(Document doc, read_document(repo, kLedgerRef, kLedgerFile));
+Result<StoredLedger> load_ledger(const Repository& repo, const std::string& ref) {
+  XMAP_ASSIGN(Document doc, read_document(repo, ref, kLedgerFile));
   StoredLedger out;
   out.commit = doc.commit;
   if (!doc.commit) return out;
   auto parsed = Ledger::parse(doc.text);
   if (!parsed.ok())
-    return Error(Code::corruption, "{}:{}: {}", kLedgerRef, kLedgerFile, parsed.status().message());
+    return Error(Code::corruption, "{}:{}: {}", ref, kLedgerFile, parsed.status().message());
   out.ledger = std::move(parsed).value();
   return out;
+}
+
+Status journal_sale(const Repository& repo, const std::string& buyer, const std::string& product,
+                    const std::vector<Uuid>& nodes) {
+  nlohmann::json ids = nlohmann::json::array();
+  for (const Uuid& id : nodes) ids.push_back(id.to_string());
+  std::string line = nlohmann::json{{"buyer", buyer}, {"product", product}, {"nodes", ids}}.dump() + "\n";
+  std::string path = (std::filesystem::path(repo.git_dir()) / kReceiptJournal).string();
+  int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+  if (fd < 0) return Error(Code::io, "unable to open '{}': {}", path, std::strerror(errno));
+  ssize_t n = ::write(fd, line.data(), line.size());
+  int e = errno;
+  bool synced = n == ssize_t(line.size()) && ::fsync(fd) == 0;
+  ::close(fd);
+  if (!synced) return Error(Code::io, "unable to write '{}': {}", path, std::strerror(e));
+  return Status::Ok();
+}
+
+// Books the journal into the ledger: renamed aside first, so that a crash between booking and
+// removal books nothing twice (the aside file is booked again only when the ledger write failed).
+Status book_sales(Repository& repo, const std::string& journal_dir, const std::string& agent, int64_t time) {
+  namespace fs = std::filesystem;
+  fs::path journal = fs::path(journal_dir) / kReceiptJournal;
+  fs::path booking = journal;
+  booking += ".booking";
+  std::error_code ec;
+  if (!fs::exists(booking, ec)) {
+    if (!fs::exists(journal, ec)) return Status::Ok();
+    fs::rename(journal, booking, ec);
+    if (ec) return Error(Code::io, "unable to move '{}' aside: {}", journal.string(), ec.message());
+  }
+  XMAP_ASSIGN(std::string text, read_file(booking.string(), size_t{1} << 30));
+  struct Sale {
+    std::string buyer, product;
+    std::vector<Uuid> nodes;
+    bool operator<(const Sale& o) const { return std::tie(buyer, product, nodes) < std::tie(o.buyer, o.product, o.nodes); }
+  };
+  std::vector<Sale> sales;
+  std::istringstream in(text);
+  std::string line;
+  size_t no = 0;
+  while (std::getline(in, line)) {
+    ++no;
+    if (line.empty()) continue;
+    auto j = net::parse_json(line);
+    Sale sale;
+    auto bad_line = [&] { return Error(Code::corruption, "{}:{}: not a sale", booking.string(), no); };
+    if (!j.ok()) return bad_line();
+    auto buyer = net::get_string(*j, "buyer", 64);
+    auto product = net::get_string(*j, "product", 256);
+    if (!buyer.ok() || !product.ok() || !j->contains("nodes") || !(*j)["nodes"].is_array()) return bad_line();
+    sale.buyer = *buyer;
+    sale.product = *product;
+    for (const auto& v : (*j)["nodes"]) {
+      if (!v.is_string()) return bad_line();
+      auto id = Uuid::parse(v.get<std::string>());
+      if (!id) return bad_line();
+      sale.nodes.push_back(*id);
+    }
+    sales.push_back(std::move(sale));
+  }
+  std::sort(sales.begin(), sales.end());
+  if (!sales.empty()) {
+    Signature who{agent, agent + "@xmap", time, 0};
+    XMAP_ASSIGN(Ledger l, update_ledger(repo, who, fmt::format("booked {} sales", sales.size()), [&](Ledger& ledger) {
+                  for (const Sale& s : sales) ledger.record_sale(s.buyer, s.product, s.nodes);
+                  return Status::Ok();
+                }));
+    (void)l;
+  }
+  fs::remove(booking, ec);
+  return Status::Ok();
+}
+
+Result<Published> publish_for_serving(Repository& repo, const ProductPolicy& policy, const std::string& agent) {
+  Published p;
+  XMAP_ASSIGN(p.head, repo.head());
+  XMAP_ASSIGN(CommitInfo info, repo.read_commit(p.head));
+  XMAP_TRY(book_sales(repo, repo.git_dir(), agent, info.committer.time));
+  XMAP_ASSIGN(p.ledger, repo.read_ref(kLedgerRef));
+  XMAP_ASSIGN(auto old_head, repo.read_ref(kPublishedHeadRef));
+  if (old_head != p.head) XMAP_TRY(repo.update_ref(kPublishedHeadRef, old_head, p.head, "market: publish"));
+  XMAP_ASSIGN(auto old_ledger, repo.read_ref(kPublishedLedgerRef));
+  if (old_ledger != p.ledger) {
+    if (p.ledger) {
+      XMAP_TRY(repo.update_ref(kPublishedLedgerRef, old_ledger, *p.ledger, "market: publish"));
+    } else {  // ledgers are never deleted by xmap
+      return Error(Code::corruption, "'{}' is gone, yet '{}' points at {}", kLedgerRef, kPublishedLedgerRef,
+                   old_ledger->short_hex());
+    }
+  }
+  XMAP_ASSIGN(Catalogue c, own_catalogue(repo, policy, agent, p.head));
+  (void)c;
+  return p;
 }
 
 Result<Ledger> update_ledger(Repository& repo, const Signature& who, std::string_view what,
@@ -138,6 +240,11 @@ Result<Hello> get_hello(net::Client& client) {
   if (!valid_agent_name(h.agent)) return Error(Code::invalid, "the peer's agent name '{}' is not valid", h.agent);
   XMAP_ASSIGN(h.git, net::get_string(j, "git", 1024));
   XMAP_ASSIGN(h.head, net::get_string(j, "head", 40));
+  if (j.contains("ref")) {
+    XMAP_ASSIGN(h.ref, net::get_string(j, "ref", 256));
+    if (h.ref.rfind("refs/", 0) != 0 || h.ref.find("..") != std::string::npos)
+      return Error(Code::invalid, "the peer's ref '{}' is not a ref under refs/", net::printable(h.ref));
+  }
   XMAP_ASSIGN(std::string format, net::get_string(j, "format", 4096));
   auto f = Format::parse(format);
   if (!f.ok()) return bad("the peer's format", f.status());
@@ -194,6 +301,11 @@ Result<Catalogue> get_catalogue(net::Client& client) {
 
 Result<Catalogue> own_catalogue(Repository& repo, const ProductPolicy& policy, const std::string& agent) {
   XMAP_ASSIGN(Oid head, repo.head());
+  return own_catalogue(repo, policy, agent, head);
+}
+
+Result<Catalogue> own_catalogue(Repository& repo, const ProductPolicy& policy, const std::string& agent,
+                                const Oid& head) {
   XMAP_ASSIGN(CommitInfo info, repo.read_commit(head));
   PublishOptions o;
   o.author = Signature{agent, agent + "@xmap", info.committer.time, info.committer.offset_minutes};
@@ -221,7 +333,9 @@ Result<TenderReply> post_tender(net::Client& client, const std::string& sample) 
   XMAP_ASSIGN(t.offer, net::get_number(j, "offer", 0, 1e12));
   XMAP_ASSIGN(uint64_t nodes, net::get_uint(j, "nodes", kMaxSampleNodes));
   XMAP_ASSIGN(uint64_t localised, net::get_uint(j, "localised", kMaxSampleNodes));
-  XMAP_ASSIGN(t.seconds, net::get_number(j, "seconds", 0, 1e6));
+  if (j.contains("seconds")) {  // optional: a server answering repeatably leaves it out
+    XMAP_ASSIGN(t.seconds, net::get_number(j, "seconds", 0, 1e6));
+  }
   t.nodes = nodes;
   t.localised = localised;
   return t;
@@ -384,7 +498,11 @@ Result<Purchase> buy(Context& ctx, const Hello& seller, const std::optional<Cata
   XMAP_ASSIGN(Oid head_before, repo.head());
   XMAP_ASSIGN(CommitInfo before, repo.read_commit(head_before));
   FetchOptions fo;
-  if (item) fo.refs.push_back(item->ref);
+  if (item) {
+    fo.refs.push_back(item->ref);
+  } else if (!seller.ref.empty()) {
+    fo.refs.push_back(seller.ref);  // what it published, not its working branch
+  }
   double c0 = process_cpu_seconds();
   auto t0 = std::chrono::steady_clock::now();
   XMAP_ASSIGN(FetchReport f, fetch_verified(repo.git_dir(), repo.format(), seller.git, "", fo));
@@ -394,6 +512,9 @@ Result<Purchase> buy(Context& ctx, const Hello& seller, const std::optional<Cata
   p.objects = f.objects;
   if (item) {
     if (f.branches.empty()) return Error(Code::not_found, "{} no longer sells '{}'", seller.agent, item->product);
+    p.commit = f.branches.front().second;
+  } else if (!seller.ref.empty()) {
+    if (f.branches.empty()) return Error(Code::not_found, "{} no longer serves '{}'", seller.agent, seller.ref);
     p.commit = f.branches.front().second;
   } else {
     bool found = false;

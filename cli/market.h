@@ -40,11 +40,39 @@ inline constexpr size_t kMaxJsonReply = 4u << 20;
 inline constexpr const char* kLedgerRef = "refs/xmap/market/ledger";
 inline constexpr const char* kLedgerFile = "ledger.json";
 
+// What `xmap market publish` froze for `xmap serve --published`: the map's commit and the
+// ledger's. A fleet publishes at a barrier, so that every buyer of a round sees the same
+// seller whatever the order of the round's trades (the seller's own trades move only its
+// branch).
+inline constexpr const char* kPublishedHeadRef = "refs/xmap/market/published/head";
+inline constexpr const char* kPublishedLedgerRef = "refs/xmap/market/published/ledger";
+
+struct Published {
+  Oid head;
+  std::optional<Oid> ledger;  // nullopt: no ledger yet (the ref is then absent)
+};
+// Sales told while serving what was published are not written into the ledger at once (that
+// would make a round's outcome depend on the order its trades ran in): xmap serve --published
+// appends them to this journal in the git directory, and the next publication books them.
+inline constexpr const char* kReceiptJournal = "xmap-receipts.jsonl";
+// Appends one sale (buyer, product, nodes) to the journal, fsynced.
+Status journal_sale(const Repository& repo, const std::string& buyer, const std::string& product,
+                    const std::vector<Uuid>& nodes);
+
+// Books the sales journalled in `journal_dir` (a git directory) into the ledger of `repo`, in a
+// fixed order; `time` is the ledger commit's.
+Status book_sales(Repository& repo, const std::string& journal_dir, const std::string& agent, int64_t time);
+
+// Books the journalled sales into the ledger (in a fixed order), points the published refs at
+// HEAD and at the ledger, each by compare-and-swap, and publishes HEAD's products.
+Result<Published> publish_for_serving(Repository& repo, const ProductPolicy& policy, const std::string& agent);
+
 struct StoredLedger {
   Ledger ledger;
   std::optional<Oid> commit;  // nullopt: no ledger yet
 };
-Result<StoredLedger> load_ledger(const Repository& repo);
+// The ledger under `ref` (kLedgerRef, or kPublishedLedgerRef for what was published).
+Result<StoredLedger> load_ledger(const Repository& repo, const std::string& ref = kLedgerRef);
 // Reads the ledger, applies `change` and writes it back; when another process (xmap serve
 // recording a sale, say) wrote it meanwhile, reads again and re-applies, up to 20 times.
 // Returns the ledger as written.
@@ -70,7 +98,8 @@ net::Limits client_limits(int timeout_ms);
 struct Hello {
   std::string agent;
   std::string git;   // the URL its repository is served at (git://...)
-  std::string head;  // its branch's commit
+  std::string head;  // the commit it serves (its branch's, or what it published)
+  std::string ref;   // the ref whose tip that is, to fetch the whole map; empty: its HEAD branch
   Format format;     // choice, features and vocabulary of its map
 };
 Result<Hello> get_hello(net::Client& client);
@@ -93,6 +122,9 @@ Result<Catalogue> parse_catalogue_reply(const nlohmann::json& j);
 Result<Catalogue> get_catalogue(net::Client& client);
 // This robot's own catalogue: publishes its products first (publish_products).
 Result<Catalogue> own_catalogue(Repository& repo, const ProductPolicy& policy, const std::string& agent);
+// The same for the state at commit `head` (what it serves).
+Result<Catalogue> own_catalogue(Repository& repo, const ProductPolicy& policy, const std::string& agent,
+                                const Oid& head);
 
 // POST /xmap/v1/tender: a seller's offer m'_j for a sample.
 struct TenderReply {

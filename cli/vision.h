@@ -63,6 +63,7 @@ int forward_to_vision(Context& ctx);
 // xmap's entries for the seeing commands: the names and summaries for --help, forwarding.
 void setup_forward_vocab(CLI::App&, Context&);
 void setup_forward_world(CLI::App&, Context&);
+void setup_forward_fleet(CLI::App&, Context&);
 void setup_forward_localise(CLI::App&, Context&);
 
 struct ForayTables {

@@ -94,6 +94,17 @@ add_library(xmap_net STATIC
 target_link_libraries(xmap_net PUBLIC xmap_base nlohmann_json::nlohmann_json
   PRIVATE xmap_warnings PkgConfig::CPPHTTPLIB Threads::Threads)
 
+# The fleet (Sections VII and VIII): FLEET.yaml, the plan of logs and drives, the
+# synchronisation board, and the features of logs computed once. Processes and sockets are the
+# CLI's (cli/cmd_fleet.cpp).
+add_library(xmap_fleet STATIC
+  src/fleet/config.cpp
+  src/fleet/plan.cpp
+  src/fleet/board.cpp
+  src/fleet/cache.cpp)
+target_link_libraries(xmap_fleet PUBLIC xmap_vision xmap_world
+  PRIVATE xmap_warnings yaml-cpp nlohmann_json::nlohmann_json)
+
 # The whole library, for the CLI and tests.
 add_library(xmap INTERFACE)
-target_link_libraries(xmap INTERFACE xmap_net xmap_vision_io xmap_vision xmap_world xmap_market xmap_merge xmap_storage xmap_model xmap_base)
+target_link_libraries(xmap INTERFACE xmap_fleet xmap_net xmap_vision_io xmap_vision xmap_world xmap_market xmap_merge xmap_storage xmap_model xmap_base)

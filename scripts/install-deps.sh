@@ -11,6 +11,7 @@ packages="
   gnuplot-nox fonts-dejavu-core
   libopencv-dev opencv-doc visp-images-data
   libcpp-httplib-dev libbrotli-dev
+  libyaml-cpp-dev iproute2
 "
 
 missing=""

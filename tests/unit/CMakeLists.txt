@@ -34,3 +34,11 @@ add_executable(xmap_net_tests
   net_test.cpp)
 target_link_libraries(xmap_net_tests PRIVATE xmap_net GTest::gtest_main xmap_warnings Threads::Threads)
 gtest_discover_tests(xmap_net_tests)
+
+# The fleet: FLEET.yaml, the plan, the board, cached logs (renders a few frames).
+add_executable(xmap_fleet_tests
+  fleet_test.cpp)
+target_include_directories(xmap_fleet_tests PRIVATE ${CMAKE_SOURCE_DIR}/tests/support)
+target_link_libraries(xmap_fleet_tests PRIVATE xmap GTest::gtest_main xmap_warnings)
+target_compile_definitions(xmap_fleet_tests PRIVATE XMAP_DEFAULT_VOCABULARY="${CMAKE_BINARY_DIR}/share/xmap/default.xvoc")
+gtest_discover_tests(xmap_fleet_tests)
