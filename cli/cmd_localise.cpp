@@ -20,20 +20,6 @@ struct LocaliseArgs {
   bool json = false;
 };
 
-std::optional<Pose> node_truth(const Node& n) {
-  const char* keys[] = {"truth_tx", "truth_ty", "truth_tz", "truth_qw", "truth_qx", "truth_qy", "truth_qz"};
-  double v[7];
-  for (int i = 0; i < 7; ++i) {
-    auto it = n.quality.find(keys[i]);
-    if (it == n.quality.end()) return std::nullopt;
-    v[i] = it->second;
-  }
-  Pose p;
-  p.translation = Eigen::Vector3d(v[0], v[1], v[2]);
-  p.rotation = Eigen::Quaterniond(v[3], v[4], v[5], v[6]).normalized();
-  return p;
-}
-
 nlohmann::json pose_json(const Pose& p) {
   return {{"translation", {p.translation.x(), p.translation.y(), p.translation.z()}},
           {"rotation", {p.rotation.w(), p.rotation.x(), p.rotation.y(), p.rotation.z()}}};
@@ -54,7 +40,7 @@ int run_localise(Context& ctx, const LocaliseArgs& a) {
   if (!tables.truth.empty()) {
     Status s = repo.for_each(info.tree, EntryKind::node, [&](const Uuid& id, const Oid& blob) -> Status {
       XMAP_ASSIGN(Node n, repo.read_node(blob));
-      if (auto t = node_truth(n)) truth_of[id] = *t;
+      if (auto t = vision::truth_of(n.quality)) truth_of[id] = *t;
       return Status::Ok();
     });
     if (!s.ok()) return report(ctx, s);

@@ -236,16 +236,7 @@ Status drive_foray(Context& ctx, const ForayInput& in, const ForayTables& tables
     }
     if (want_truth_quality) {
       auto it = tables.truth.find(f.name);
-      if (it != tables.truth.end()) {
-        const Pose& p = it->second;
-        f.quality["truth_tx"] = p.translation.x();
-        f.quality["truth_ty"] = p.translation.y();
-        f.quality["truth_tz"] = p.translation.z();
-        f.quality["truth_qw"] = p.rotation.w();
-        f.quality["truth_qx"] = p.rotation.x();
-        f.quality["truth_qy"] = p.rotation.y();
-        f.quality["truth_qz"] = p.rotation.z();
-      }
+      if (it != tables.truth.end()) vision::set_truth(f.quality, it->second);
     }
     f.time = static_cast<double>(i);
     vision::FrameOutcome o = foray.step(f);

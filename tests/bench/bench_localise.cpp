@@ -25,6 +25,7 @@
 #include "xmap/model/codec.h"
 #include "xmap/storage/patch.h"
 #include "xmap/vision/ebn.h"
+#include "xmap/fleet/cache.h"
 #include "xmap/vision/frames.h"
 #include "xmap/vision/localiser.h"
 #include "xmap/vision/pipeline.h"
@@ -49,18 +50,6 @@ std::shared_ptr<const Vocabulary> load_vocabulary() {
   return std::make_shared<Vocabulary>(need(Vocabulary::parse(bytes), "default vocabulary " XMAP_DEFAULT_VOCABULARY));
 }
 
-Intrinsics camera_of(const world::Camera& c) {
-  Intrinsics k;
-  k.fx = c.fx;
-  k.fy = c.fy;
-  k.cx = c.cx;
-  k.cy = c.cy;
-  k.width = c.width;
-  k.height = c.height;
-  k.calibrated = true;
-  return k;
-}
-
 struct Frame {
   View view;
   Pose truth;  // world_from_camera
@@ -77,7 +66,7 @@ std::vector<Frame> make_frames(const world::World& w, const world::Renderer& r, 
   std::vector<Frame> out(f.frames.size());
   std::atomic<size_t> next{0};
   std::atomic<int64_t> rns{0}, ens{0};
-  Intrinsics k = camera_of(r.camera());
+  Intrinsics k = fleet::intrinsics_of(r.camera());
   auto work = [&] {
     for (size_t i; (i = next++) < out.size();) {
       auto t0 = Clock::now();
@@ -101,23 +90,8 @@ std::vector<Frame> make_frames(const world::World& w, const world::Renderer& r, 
   return out;
 }
 
-void set_truth(Node& n, const Pose& p) {
-  n.quality["truth_tx"] = p.translation.x();
-  n.quality["truth_ty"] = p.translation.y();
-  n.quality["truth_tz"] = p.translation.z();
-  n.quality["truth_qw"] = p.rotation.w();
-  n.quality["truth_qx"] = p.rotation.x();
-  n.quality["truth_qy"] = p.rotation.y();
-  n.quality["truth_qz"] = p.rotation.z();
-}
-
-Pose truth_of(const Node& n) {
-  Pose p;
-  p.translation = {n.quality.at("truth_tx"), n.quality.at("truth_ty"), n.quality.at("truth_tz")};
-  p.rotation = Eigen::Quaterniond(n.quality.at("truth_qw"), n.quality.at("truth_qx"), n.quality.at("truth_qy"),
-                                  n.quality.at("truth_qz"));
-  return p;
-}
+// The ground truth a node was recorded with (set_truth).
+Pose truth_of(const Node& n) { return *vision::truth_of(n.quality); }
 
 bool pose_ok(const Pose& est, const Pose& truth) {
   double m = (est.translation - truth.translation).norm();
@@ -147,7 +121,7 @@ ForayResult drive(const Localiser& map, const std::map<Uuid, Node>& known, const
     f.product = frames[i].product;
     f.time = double(i);
     Node holder;
-    set_truth(holder, frames[i].truth);
+    vision::set_truth(holder.quality, frames[i].truth);
     f.quality = holder.quality;
     FrameOutcome o = foray.step(std::move(f));
     ++r.frames;
@@ -295,7 +269,7 @@ int main(int argc, char** argv) {
       std::vector<cv::Mat> imgs;
       for (int lap = 0; lap < 2; ++lap)
         for (size_t i = 0; i < f.frames.size(); ++i) imgs.push_back(renderer.render(f, i));
-      Intrinsics k = camera_of(renderer.camera());
+      Intrinsics k = fleet::intrinsics_of(renderer.camera());
       std::atomic<int64_t> ext{0};
       double query = 0, verify_ms = 0;
       size_t ok = 0;
@@ -348,7 +322,7 @@ int main(int argc, char** argv) {
             n.id = Uuid::random(ids);
             n.descriptors = to_descriptors(fr.view.features);
             n.keypoints = fr.view.features.keypoints;
-            set_node_intrinsics(n, camera_of(renderer.camera()));
+            set_node_intrinsics(n, fleet::intrinsics_of(renderer.camera()));
             pool.push_back(std::move(n));
             if (pool.size() >= n2) break;
           }

@@ -843,15 +843,7 @@ TEST(FleetCache, EbnDrivesACachedLogAsItDrivesTheRenderedFrames) {
   ASSERT_TRUE(foray.ok()) << foray.status().message();
   ASSERT_EQ(foray->frames.size(), 6u);
   world::Renderer renderer(*w);
-  const world::Camera& cam = renderer.camera();
-  vision::Intrinsics k;
-  k.fx = cam.fx;
-  k.fy = cam.fy;
-  k.cx = cam.cx;
-  k.cy = cam.cy;
-  k.width = cam.width;
-  k.height = cam.height;
-  k.calibrated = true;
+  const vision::Intrinsics k = intrinsics_of(renderer.camera());
   std::vector<vision::ForayFrame> direct;
   for (size_t i = 0; i < foray->frames.size(); ++i) {
     const world::ForayFrame& wf = foray->frames[i];

@@ -265,9 +265,7 @@ TEST(Localiser, OdometryGateRefusesLookAlikePlacesDownTheStreet) {
       if (i) fr.odometry = plan->frames[i].odometry;
       fr.time = double(i);
       const Pose& t = plan->frames[i].world_from_camera;
-      fr.quality = {{"truth_tx", t.translation.x()}, {"truth_ty", t.translation.y()}, {"truth_tz", t.translation.z()},
-                    {"truth_qw", t.rotation.w()},    {"truth_qx", t.rotation.x()},    {"truth_qy", t.rotation.y()},
-                    {"truth_qz", t.rotation.z()}};
+      set_truth(fr.quality, t);
       FrameOutcome out = foray.step(std::move(fr));
       if (out.added) truth[out.node] = t;
       if (!out.localisation.ok) continue;

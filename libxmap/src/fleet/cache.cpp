@@ -41,6 +41,18 @@ void put_u32(std::string& out, uint32_t v) {
 
 }  // namespace
 
+vision::Intrinsics intrinsics_of(const world::Camera& c) {
+  vision::Intrinsics k;
+  k.fx = c.fx;
+  k.fy = c.fy;
+  k.cx = c.cx;
+  k.cy = c.cy;
+  k.width = c.width;
+  k.height = c.height;
+  k.calibrated = true;
+  return k;
+}
+
 world::ForayOptions foray_options(const Config& config, const LogSpec& log) {
   world::ForayOptions o;
   o.street = log.street;
@@ -55,11 +67,7 @@ Result<CachedLog> make_log(const world::World& world, const vision::Localiser& l
                            const LogSpec& log, unsigned threads) {
   XMAP_ASSIGN(world::Foray foray, world::plan_foray(world, foray_options(config, log)));
   world::Renderer renderer(world);
-  const world::Camera& cam = renderer.camera();
-  vision::Intrinsics k;
-  k.fx = cam.fx, k.fy = cam.fy, k.cx = cam.cx, k.cy = cam.cy;
-  k.width = cam.width, k.height = cam.height;
-  k.calibrated = true;
+  const vision::Intrinsics k = intrinsics_of(renderer.camera());
   CachedLog out;
   out.spec = log;
   out.frames.resize(foray.frames.size());
@@ -196,10 +204,7 @@ vision::ForayFrame foray_frame(const CachedFrame& f, const vision::Localiser& lo
   if (index > 0) out.odometry = f.odometry;
   if (!f.product.empty()) out.product = f.product;
   out.time = double(index);
-  const Pose& p = f.world_from_camera;
-  out.quality = {{"truth_tx", p.translation.x()}, {"truth_ty", p.translation.y()}, {"truth_tz", p.translation.z()},
-                 {"truth_qw", p.rotation.w()},    {"truth_qx", p.rotation.x()},    {"truth_qy", p.rotation.y()},
-                 {"truth_qz", p.rotation.z()}};
+  vision::set_truth(out.quality, f.world_from_camera);
   return out;
 }
 

@@ -8,6 +8,29 @@
 
 namespace xmap::vision {
 
+namespace {
+constexpr const char* kTruthKeys[7] = {"truth_tx", "truth_ty", "truth_tz", "truth_qw", "truth_qx", "truth_qy", "truth_qz"};
+}  // namespace
+
+void set_truth(std::map<std::string, double>& quality, const Pose& p) {
+  const double v[7] = {p.translation.x(), p.translation.y(), p.translation.z(), p.rotation.w(),
+                       p.rotation.x(),    p.rotation.y(),    p.rotation.z()};
+  for (int i = 0; i < 7; ++i) quality[kTruthKeys[i]] = v[i];
+}
+
+std::optional<Pose> truth_of(const std::map<std::string, double>& quality) {
+  double v[7];
+  for (int i = 0; i < 7; ++i) {
+    auto it = quality.find(kTruthKeys[i]);
+    if (it == quality.end()) return std::nullopt;
+    v[i] = it->second;
+  }
+  Pose p;
+  p.translation = Eigen::Vector3d(v[0], v[1], v[2]);
+  p.rotation = Eigen::Quaterniond(v[3], v[4], v[5], v[6]).normalized();
+  return p;
+}
+
 Foray::Foray(const Localiser& localiser, ExperienceOptions options,
              std::function<std::vector<Uuid>(const Uuid&)> neighbours)
     : loc_(localiser),

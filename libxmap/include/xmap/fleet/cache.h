@@ -32,6 +32,9 @@ struct CachedLog {
   std::vector<CachedFrame> frames;
 };
 
+// The localiser's intrinsics of a world camera (calibrated: the renderer's are exact).
+vision::Intrinsics intrinsics_of(const world::Camera& camera);
+
 // The foray options a log is driven with.
 world::ForayOptions foray_options(const Config& config, const LogSpec& log);
 

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <functional>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -25,6 +26,13 @@ struct ForayFrame {
   // features with a 3D point (γ of the inliers policy), unless this names one.
   std::map<std::string, double> quality;
 };
+
+// Ground truth kept with what a test bench records (record --truth, the fleet's logs): the
+// world pose of the camera as the quality figures truth_tx, truth_ty, truth_tz, truth_qw,
+// truth_qx, truth_qy, truth_qz.
+void set_truth(std::map<std::string, double>& quality, const Pose& world_from_camera);
+// The pose those figures hold (quaternion normalised); nullopt when one is missing.
+std::optional<Pose> truth_of(const std::map<std::string, double>& quality);
 
 struct FrameOutcome {
   std::string name;
