@@ -9,11 +9,7 @@
 // coordinator's only part in a run is the board: robots publish (state, semaphore) to it and
 // enter a state only when it says so (xmap/fleet/board.h). Results go to CSV files, plots and a
 // report under DIR.
-#include <fcntl.h>
 #include <signal.h>
-#include <sys/prctl.h>
-#include <sys/resource.h>
-#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -32,6 +28,7 @@
 #include <thread>
 
 #include "market.h"
+#include "process.h"
 #include "plot.h"
 #include "vision.h"
 #include "xmap/fleet/board.h"
@@ -71,92 +68,6 @@ struct FleetArgs {
 };
 
 // ---- processes -----------------------------------------------------------------------------
-
-fs::path self_dir() {
-  std::error_code ec;
-  fs::path p = fs::read_symlink("/proc/self/exe", ec);
-  return ec ? fs::path(".") : p.parent_path();
-}
-
-// Starts `argv` with stdin from /dev/null and stdout and stderr appended to `log`, in `cwd`,
-// with `env` added to this process's environment. Everything is built before fork, so that
-// the child calls only async-signal-safe functions (the caller may run threads). The child
-// gets SIGTERM when this thread's process dies.
-Result<pid_t> spawn(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
-                    const std::string& log) {
-  std::vector<std::string> envs;
-  std::set<std::string> keys;
-  for (const std::string& e : env) keys.insert(e.substr(0, e.find('=')));
-  for (char** e = environ; *e; ++e) {
-    std::string s = *e;
-    if (!keys.count(s.substr(0, s.find('=')))) envs.push_back(s);
-  }
-  envs.insert(envs.end(), env.begin(), env.end());
-  std::vector<char*> av, ev;
-  std::vector<std::string> args = argv;
-  for (std::string& s : args) av.push_back(s.data());
-  av.push_back(nullptr);
-  for (std::string& s : envs) ev.push_back(s.data());
-  ev.push_back(nullptr);
-  int out = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
-  if (out < 0) return Error(Code::io, "unable to open '{}': {}", log, std::strerror(errno));
-  int in = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
-  const pid_t parent = ::getpid();
-  pid_t pid = ::fork();
-  if (pid < 0) {
-    ::close(out);
-    if (in >= 0) ::close(in);
-    return Error(Code::io, "unable to start '{}': {}", argv[0], std::strerror(errno));
-  }
-  if (pid == 0) {
-    ::prctl(PR_SET_PDEATHSIG, SIGTERM);
-    if (::getppid() != parent) ::_exit(127);
-    sigset_t none;
-    sigemptyset(&none);
-    ::sigprocmask(SIG_SETMASK, &none, nullptr);
-    ::signal(SIGPIPE, SIG_DFL);
-    if (in >= 0) ::dup2(in, 0);
-    ::dup2(out, 1);
-    ::dup2(out, 2);
-    if (!cwd.empty() && ::chdir(cwd.c_str()) != 0) ::_exit(126);
-    ::execve(av[0], av.data(), ev.data());
-    ::_exit(127);
-  }
-  ::close(out);
-  if (in >= 0) ::close(in);
-  return pid;
-}
-
-struct Finished {
-  int code = 0;          // exit status, or 128 + signal
-  double cpu_seconds = 0;
-};
-
-Finished wait_for(pid_t pid) {
-  int status = 0;
-  rusage ru{};
-  while (::wait4(pid, &status, 0, &ru) < 0 && errno == EINTR) {
-  }
-  Finished f;
-  f.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  f.cpu_seconds = double(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) + double(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec) * 1e-6;
-  return f;
-}
-
-Result<Finished> run(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
-                     const std::string& log) {
-  XMAP_ASSIGN(pid_t pid, spawn(argv, cwd, env, log));
-  return wait_for(pid);
-}
-
-std::string tail_of(const std::string& path, size_t lines = 5) {
-  std::ifstream f(path);
-  std::vector<std::string> all;
-  for (std::string l; std::getline(f, l);) all.push_back(l);
-  std::string out;
-  for (size_t i = all.size() > lines ? all.size() - lines : 0; i < all.size(); ++i) out += "\n  " + all[i];
-  return out;
-}
 
 // CPU seconds a process and its reaped children have used (/proc/PID/stat), 0 when gone.
 double proc_cpu(pid_t pid, bool children) {
@@ -223,11 +134,20 @@ size_t live_nodes(const Repository& repo, const Oid& tree) {
 
 std::string date_env(int64_t t) { return fmt::format("@{} +0000", t); }
 
+// Runs git with `args`, output appended to `log`; Code::io quoting the log when it fails.
+Status git(const std::vector<std::string>& args, const std::string& log) {
+  std::vector<std::string> argv = {"/usr/bin/git"};
+  argv.insert(argv.end(), args.begin(), args.end());
+  XMAP_ASSIGN(Finished f, run(argv, "", {}, log));
+  if (f.code != 0) return Error(Code::io, "'git {}' exited {}:{}", fmt::join(args, " "), f.code, tail_of(log));
+  return Status::Ok();
+}
+
 // One foray driven from its cached features, recorded by EBN: the mapping state.
-Result<json> map_foray(const Repository& repo_in, const json& round, const std::string& agent, uint64_t seed) {
+Result<json> map_foray(const std::string& repo_dir, const json& round, const std::string& agent, uint64_t seed) {
   double c0 = process_cpu_seconds();
   auto w0 = std::chrono::steady_clock::now();
-  XMAP_ASSIGN(Repository repo, Repository::open(repo_in.git_dir()));
+  XMAP_ASSIGN(Repository repo, Repository::open(repo_dir));  // afresh: trades packed objects since
   XMAP_ASSIGN(fleet::CachedLog log, fleet::read_log(round.at("cache").get<std::string>()));
   XMAP_ASSIGN(Oid head, repo.head());
   XMAP_ASSIGN(CommitInfo info, repo.read_commit(head));
@@ -303,28 +223,19 @@ struct Serving {
   }
 };
 
-Result<uint16_t> pick_port(const std::string& host) {
-  // Bind port 0 and let it go: the kernel's choice, for git daemon, which cannot report one.
-  auto probe = net::TcpProxy::start(1, std::chrono::milliseconds(0), host);
-  if (!probe.ok()) return probe.status();
-  uint16_t p = (*probe)->port();
-  (*probe)->stop();
-  return p;
-}
-
 Result<Serving> start_serving(const json& plan, const std::string& log_dir) {
   Serving s;
   const std::string repo = plan.at("shop").get<std::string>();
   const std::string host = plan.at("listen").get<std::string>();
   const std::string name = plan.at("robot").get<std::string>();
   const auto delay = std::chrono::milliseconds(plan.at("latency_ms").get<unsigned>());
-  XMAP_ASSIGN(uint16_t git_port, pick_port(host));
+  XMAP_ASSIGN(uint16_t git_port, free_port(host));
   XMAP_ASSIGN(s.git, net::TcpProxy::start(git_port, delay, host));
   std::string ready = (fs::path(log_dir) / (name + ".ready")).string();
   std::error_code ec;
   fs::remove(ready, ec);
   std::string url = fmt::format("git://{}:{}/{}", host, s.git->port(), fs::path(repo).filename().string());
-  std::vector<std::string> argv = {(self_dir() / "xmap").string(), "-C", repo, "serve", "--published",
+  std::vector<std::string> argv = {(executable_dir() / "xmap").string(), "-C", repo, "serve", "--published",
                                    "--listen", host + ":0", "--git-port", std::to_string(git_port),
                                    "--git-url", url, "--ready-file", ready, "--agent", name, "--timeout", "60000",
                                    "--log", (fs::path(log_dir) / (name + ".serve.log")).string()};
@@ -359,7 +270,7 @@ void stop_serving(Serving& s) {
 Result<json> trade(const json& plan, const std::vector<std::string>& peers, size_t k, const std::string& log_dir) {
   const json& t = plan.at("trade");
   const std::string name = plan.at("robot").get<std::string>();
-  std::vector<std::string> argv = {(self_dir() / "xmap").string(), "-C", plan.at("repo").get<std::string>(),
+  std::vector<std::string> argv = {(executable_dir() / "xmap").string(), "-C", plan.at("repo").get<std::string>(),
                                    "trade"};
   argv.insert(argv.end(), peers.begin(), peers.end());
   auto opt = [&](const char* flag, const std::string& v) {
@@ -412,12 +323,11 @@ Status publish_to_shop(const json& plan, const ProductPolicy& policy, const std:
     XMAP_TRY(update_ledger(work, who, "opened", [](Ledger&) { return Status::Ok(); }).status());
   }
   std::string log = (fs::path(log_dir) / (agent + ".publish.log")).string();
-  // One thread packing, on both sides: deltas, and so bytes, do not depend on thread timing.
-  XMAP_ASSIGN(Finished f, run({"/usr/bin/git", "-c", "pack.threads=1", "-C", shop_dir, "fetch", "--quiet", "--no-tags", "--no-write-fetch-head",
-                               work_dir, std::string("+HEAD:") + kPublishedHeadRef,
-                               std::string("+") + kLedgerRef + ":" + kPublishedLedgerRef},
-                              "", {}, log));
-  if (f.code != 0) return Error(Code::io, "git fetch into the shop exited {}:{}", f.code, tail_of(log));
+  // The working repository packs on one thread (init_repo), so the shop's packs, and the
+  // deltas the shop then serves, do not depend on thread timing.
+  XMAP_TRY(git({"-C", shop_dir, "fetch", "--quiet", "--no-tags", "--no-write-fetch-head", work_dir,
+                std::string("+HEAD:") + kPublishedHeadRef, std::string("+") + kLedgerRef + ":" + kPublishedLedgerRef},
+               log));
   XMAP_ASSIGN(Repository shop, Repository::open(shop_dir));
   XMAP_ASSIGN(auto head, shop.read_ref(kPublishedHeadRef));
   if (!head) return Error(Code::io, "the shop '{}' has no {}", shop_dir, kPublishedHeadRef);
@@ -489,7 +399,7 @@ int run_robot(Context& ctx, const FleetArgs& a) {
       // Entered after every robot left the last round's trading: what this robot served in
       // that round is complete now.
       json served = served_delta();
-      XMAP_ASSIGN(json r, map_foray(*repo, round, a.name, plan.at("seed").get<uint64_t>() * 1000003 + k));
+      XMAP_ASSIGN(json r, map_foray(repo_dir, round, a.name, plan.at("seed").get<uint64_t>() * 1000003 + k));
       r["served_before"] = served;
       return r;
     });
@@ -730,7 +640,7 @@ struct Coordinator {
   Context& ctx;
   fleet::Config config;
   fleet::Plan plan;
-  fs::path out, cache_dir, template_repo;
+  fs::path out, cache_dir;
   unsigned jobs = 1;
   std::string board_host = "127.0.0.1";
   std::unique_ptr<net::Server> server;
@@ -738,23 +648,18 @@ struct Coordinator {
 };
 
 Status init_repo(const fs::path& dir, const std::string& agent, const fleet::Config& c, const std::string& log) {
-  std::string xmap = (self_dir() / "xmap").string();
+  std::string xmap = (executable_dir() / "xmap").string();
   std::vector<std::string> env = {"GIT_COMMITTER_DATE=" + date_env(kEpoch - 3600), "GIT_AUTHOR_DATE=" + date_env(kEpoch - 3600)};
   XMAP_ASSIGN(Finished f, run({xmap, "init", "--agent", agent, "--choice", c.choice, dir.string()}, "", env, log));
   if (f.code != 0) return Error(Code::io, "xmap init '{}' exited {}:{}", dir.string(), f.code, tail_of(log));
-  XMAP_ASSIGN(Finished g, run({"/usr/bin/git", "-C", dir.string(), "config", "pack.threads", "1"}, "", {}, log));
-  if (g.code != 0) return Error(Code::io, "git config in '{}' exited {}:{}", dir.string(), g.code, tail_of(log));
-  return Status::Ok();
+  return git({"-C", dir.string(), "config", "pack.threads", "1"}, log);
 }
 
 // A robot's shop: a bare clone its server serves, filled only when it publishes.
 Status make_shop(const fs::path& work, const fs::path& shop, const std::string& log) {
-  XMAP_ASSIGN(Finished f, run({"/usr/bin/git", "clone", "--quiet", "--bare", work.string(), shop.string()}, "", {}, log));
-  if (f.code != 0) return Error(Code::io, "git clone '{}' exited {}:{}", shop.string(), f.code, tail_of(log));
+  XMAP_TRY(git({"clone", "--quiet", "--bare", work.string(), shop.string()}, log));
   // Served packs must not depend on thread timing.
-  XMAP_ASSIGN(Finished g, run({"/usr/bin/git", "-C", shop.string(), "config", "pack.threads", "1"}, "", {}, log));
-  if (g.code != 0) return Error(Code::io, "git config in '{}' exited {}:{}", shop.string(), g.code, tail_of(log));
-  return Status::Ok();
+  return git({"-C", shop.string(), "config", "pack.threads", "1"}, log);
 }
 
 // One trial of one arm: fresh repositories, one robot process each, until the board is done.
@@ -812,7 +717,7 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
   std::map<std::string, pid_t> pids;
   Status failure;
   for (const std::string& name : c.robots) {
-    std::vector<std::string> argv = {(self_dir() / "xmap-vision").string(), "fleet", "robot", "--board", board,
+    std::vector<std::string> argv = {(executable_dir() / "xmap-vision").string(), "fleet", "robot", "--board", board,
                                      "--name", name};
     auto pid = spawn(argv, "", {}, (dir / (name + ".log")).string());
     if (!pid.ok()) {
@@ -994,11 +899,9 @@ Status write_report(Coordinator& co, const std::vector<Row>& rows) {
   return Status::Ok();
 }
 
-Result<std::string> read_text(const std::string& path) { return read_file(path, size_t{1} << 20); }
-
 int run_fleet(Context& ctx, const FleetArgs& a) {
   ::signal(SIGPIPE, SIG_IGN);
-  XMAP_ASSIGN_OR_REPORT(std::string text, read_text(a.file));
+  XMAP_ASSIGN_OR_REPORT(std::string text, read_file(a.file, size_t{1} << 20));
   XMAP_ASSIGN_OR_REPORT(fleet::Config config, fleet::parse_config(text, a.file));
   if (a.seed) config.seed = *a.seed;
   if (a.trials) {
@@ -1047,11 +950,11 @@ int run_fleet(Context& ctx, const FleetArgs& a) {
   if (ec) return report(ctx, Error(Code::io, "unable to make '{}': {}", a.out, ec.message()));
   fs::remove_all(co.out / "runs", ec);
   // A template repository gives the fleet's format: the features and vocabulary the cache uses.
-  co.template_repo = co.out / "runs" / "template.xmap";
+  const fs::path template_repo = co.out / "runs" / "template.xmap";
   fs::create_directories(co.out / "runs", ec);
-  if (Status s = init_repo(co.template_repo, "fleet", config, (co.out / "runs" / "setup.log").string()); !s.ok())
+  if (Status s = init_repo(template_repo, "fleet", config, (co.out / "runs" / "setup.log").string()); !s.ok())
     return report(ctx, s);
-  XMAP_ASSIGN_OR_REPORT(Repository tmpl, Repository::open(co.template_repo.string()));
+  XMAP_ASSIGN_OR_REPORT(Repository tmpl, Repository::open(template_repo.string()));
   XMAP_ASSIGN_OR_REPORT(Oid root, tmpl.head());
   XMAP_ASSIGN_OR_REPORT(CommitInfo root_info, tmpl.read_commit(root));
   XMAP_ASSIGN_OR_REPORT(auto loc, repo_localiser(tmpl, root_info.tree));

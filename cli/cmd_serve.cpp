@@ -2,12 +2,7 @@
 // daemon (git://, read-only: buyers fetch, nobody pushes into a robot), and the market endpoint
 // (xmap-protocol(5)) answers hellos, catalogues, tenders, advisories, advertisements and
 // receipts. Runs until SIGINT or SIGTERM.
-#include <arpa/inet.h>
-#include <fcntl.h>
-#include <netinet/in.h>
 #include <signal.h>
-#include <sys/prctl.h>
-#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -21,6 +16,7 @@
 #include <thread>
 
 #include "market.h"
+#include "process.h"
 #include "xmap/model/codec.h"
 #include "xmap/net/json.h"
 
@@ -39,40 +35,6 @@ struct ServeArgs {
   bool published = false;  // serve what `xmap market publish` froze, not the live branch
   std::string git_url;     // the git URL told to peers (a proxy's), default git daemon's
 };
-
-// A free TCP port on `host` (the kernel's choice), for git daemon, which cannot report one.
-Result<uint16_t> free_port(const std::string& host) {
-  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  if (fd < 0) return Error(Code::io, "unable to open a socket: {}", std::strerror(errno));
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = 0;
-  if (::inet_pton(AF_INET, host.c_str(), &a.sin_addr) != 1) {
-    ::close(fd);
-    return Error(Code::invalid, "'{}' is not an IPv4 address to listen on", host);
-  }
-  socklen_t len = sizeof a;
-  if (::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 ||
-      ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) != 0) {
-    int e = errno;
-    ::close(fd);
-    return Error(Code::io, "unable to bind {}: {}", host, std::strerror(e));
-  }
-  ::close(fd);
-  return ntohs(a.sin_port);
-}
-
-bool accepts(const std::string& host, uint16_t port) {
-  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  if (fd < 0) return false;
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(port);
-  ::inet_pton(AF_INET, host.c_str(), &a.sin_addr);
-  bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
-  ::close(fd);
-  return ok;
-}
 
 // `git --exec-path`: where git keeps its programs.
 Result<std::string> git_exec_path() {
@@ -98,7 +60,7 @@ class GitDaemon {
     // (the wrapper forks the daemon and only the wrapper would get PR_SET_PDEATHSIG).
     XMAP_ASSIGN(std::string exec_path, git_exec_path());
     std::string program = exec_path + "/git-daemon";
-    std::vector<std::string> args = {"git-daemon",
+    std::vector<std::string> args = {program,
                                      "--reuseaddr",
                                      "--strict-paths",
                                      "--export-all",
@@ -107,35 +69,11 @@ class GitDaemon {
                                      "--listen=" + host,
                                      "--port=" + std::to_string(port),
                                      dir.string()};
-    std::vector<char*> argv;
-    for (std::string& s : args) argv.push_back(s.data());
-    argv.push_back(nullptr);
-    // fork and exec rather than posix_spawn: the daemon must die with serve, even when serve is
-    // killed with SIGKILL (PR_SET_PDEATHSIG), and must not inherit serve's blocked SIGINT and
-    // SIGTERM or its ignored SIGPIPE. No thread runs yet, so forking is safe.
-    const pid_t parent = ::getpid();
-    pid_t pid = ::fork();
-    if (pid < 0) return Error(Code::io, "unable to run git daemon: {}", std::strerror(errno));
-    if (pid == 0) {
-      ::prctl(PR_SET_PDEATHSIG, SIGTERM);
-      if (::getppid() != parent) ::_exit(127);
-      sigset_t none;
-      sigemptyset(&none);
-      ::sigprocmask(SIG_SETMASK, &none, nullptr);
-      ::signal(SIGPIPE, SIG_DFL);
-      int in = ::open("/dev/null", O_RDONLY);
-      if (in >= 0) ::dup2(in, 0);
-      if (!log.empty()) {
-        int err = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-        if (err >= 0) ::dup2(err, 2);
-      }
-      // The daemon runs itself (and upload-pack) again for each connection by name.
-      const char* path = std::getenv("PATH");
-      std::string search = exec_path + ":" + (path ? path : "/usr/bin:/bin");
-      ::setenv("PATH", search.c_str(), 1);
-      ::execv(program.c_str(), argv.data());
-      ::_exit(127);
-    }
+    // The daemon must die with serve, even when serve is killed with SIGKILL, and must not
+    // inherit serve's blocked SIGINT and SIGTERM or its ignored SIGPIPE: spawn sees to both.
+    // It runs itself (and upload-pack) again for each connection by name, from PATH.
+    const char* path = std::getenv("PATH");
+    XMAP_ASSIGN(pid_t pid, spawn(args, "", {"PATH=" + exec_path + ":" + (path ? path : "/usr/bin:/bin")}, log));
     auto d = std::unique_ptr<GitDaemon>(new GitDaemon(pid));
     d->url = fmt::format("git://{}:{}/{}", host, port, dir.filename().string());
     for (int i = 0; i < 200; ++i) {  // up to 10 s for it to listen

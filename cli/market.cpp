@@ -497,12 +497,10 @@ Result<Purchase> buy(Context& ctx, const Hello& seller, const std::optional<Cata
   XMAP_ASSIGN(Repository repo, open_repository(ctx));
   XMAP_ASSIGN(Oid head_before, repo.head());
   XMAP_ASSIGN(CommitInfo before, repo.read_commit(head_before));
+  // A product's ref, or what the seller published (not its working branch); else its HEAD branch.
+  const std::string ref = item ? item->ref : seller.ref;
   FetchOptions fo;
-  if (item) {
-    fo.refs.push_back(item->ref);
-  } else if (!seller.ref.empty()) {
-    fo.refs.push_back(seller.ref);  // what it published, not its working branch
-  }
+  if (!ref.empty()) fo.refs.push_back(ref);
   double c0 = process_cpu_seconds();
   auto t0 = std::chrono::steady_clock::now();
   XMAP_ASSIGN(FetchReport f, fetch_verified(repo.git_dir(), repo.format(), seller.git, "", fo));
@@ -510,11 +508,10 @@ Result<Purchase> buy(Context& ctx, const Hello& seller, const std::optional<Cata
   p.download_cpu = process_cpu_seconds() - c0;
   p.bytes = f.bytes;
   p.objects = f.objects;
-  if (item) {
-    if (f.branches.empty()) return Error(Code::not_found, "{} no longer sells '{}'", seller.agent, item->product);
-    p.commit = f.branches.front().second;
-  } else if (!seller.ref.empty()) {
-    if (f.branches.empty()) return Error(Code::not_found, "{} no longer serves '{}'", seller.agent, seller.ref);
+  if (!ref.empty()) {
+    if (f.branches.empty())
+      return item ? Error(Code::not_found, "{} no longer sells '{}'", seller.agent, item->product)
+                  : Error(Code::not_found, "{} no longer serves '{}'", seller.agent, seller.ref);
     p.commit = f.branches.front().second;
   } else {
     bool found = false;
