@@ -180,7 +180,6 @@ Result<json> map_foray(const std::string& repo_dir, const json& round, const std
     }
   }
   if (failing) dropouts.push_back(blind);
-  const size_t map_before = loc->size();
   PatchInput patch = foray.patch();
   Oid new_head = head;
   if (!patch.empty()) {
@@ -196,7 +195,6 @@ Result<json> map_foray(const std::string& repo_dir, const json& round, const std
             {"localised", localised},
             {"added", added},
             {"metres", metres},
-            {"map_before", map_before},
             {"map_nodes", live_nodes(repo, after.tree)},
             {"dropouts", dropouts},
             {"head", new_head.hex()},
@@ -958,7 +956,8 @@ int run_fleet(Context& ctx, const FleetArgs& a) {
   XMAP_ASSIGN_OR_REPORT(Oid root, tmpl.head());
   XMAP_ASSIGN_OR_REPORT(CommitInfo root_info, tmpl.read_commit(root));
   XMAP_ASSIGN_OR_REPORT(auto loc, repo_localiser(tmpl, root_info.tree));
-  std::string key = fleet::cache_key(config, tmpl.format().serialize(), "");
+  const Format& format = tmpl.format();
+  std::string key = fleet::cache_key(config, format.features, format.vocabulary ? format.vocabulary->hex() : "");
   co.cache_dir = a.cache.empty() ? co.out / "cache" / key : fs::path(a.cache) / key;
   fs::create_directories(co.cache_dir, ec);
   if (ec) return report(ctx, Error(Code::io, "unable to make '{}': {}", co.cache_dir.string(), ec.message()));
