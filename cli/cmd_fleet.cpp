@@ -912,7 +912,7 @@ int run_fleet(Context& ctx, const FleetArgs& a) {
   }
   if (config.netns)
     return report(ctx, Error(Code::invalid, "{}: netns: true is not supported by this build of xmap fleet run "
-                                            "(see xmap-fleet(1), ROBOTS ON OTHER HOSTS)", a.file));
+                                            "(xmap-fleet(1), LIMITS)", a.file));
   for (const fleet::Arm& arm : config.arms)
     if (arm.strategy == "central")
       return report(ctx, Error(Code::invalid, "{}: the central arm is not supported by xmap fleet run yet", a.file));
@@ -1022,7 +1022,7 @@ void setup_fleet(CLI::App& app, Context& ctx) {
   {
     auto a = std::make_shared<FleetArgs>();
     CLI::App* sub = cmd->add_subcommand("run", "Run the experiment FLEET.yaml describes, writing results to DIR");
-    sub->add_option("FLEET", a->file, "The fleet's description (YAML; xmap-fleet(5))")->required();
+    sub->add_option("FLEET", a->file, "The fleet's description (YAML; its keys: xmap-fleet(1))")->required();
     sub->add_option("--out", a->out, "Directory for results: CSV files, plots, report.md, runs/")->required();
     sub->add_option("--seed", a->seed, "Seed of the plan (default: the file's)");
     sub->add_option("--trials", a->trials, "Monte Carlo trials (default: the file's)");

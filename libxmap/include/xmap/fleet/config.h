@@ -1,4 +1,4 @@
-// A fleet experiment, as FLEET.yaml describes it (man xmap-fleet(5) has the file's reference):
+// A fleet experiment, as FLEET.yaml describes it (man xmap-fleet(1), FLEET.yaml, has the reference):
 // which robots drive which streets of the street world under which conditions, and the arms
 // compared, single-robot EBN against the trading strategies of Section V. Values only: the
 // runner (cli/cmd_fleet.cpp) turns them into processes.
