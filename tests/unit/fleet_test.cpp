@@ -172,6 +172,20 @@ TEST(FleetConfig, UnknownTopLevelKeyNamesLineAndKey) {
       3, "round");
 }
 
+TEST(FleetConfig, KeyGivenTwice) {
+  expect_invalid(
+      "streets: [BROAD]\n"
+      "robots: 2\n"
+      "rounds: 2\n"
+      "rounds: 3\n",
+      4, "rounds");
+  expect_invalid(
+      "streets: [BROAD]\n"
+      "robots: 2\n"
+      "logs: {frames: 10, frames: 20}\n",
+      3, "frames");
+}
+
 TEST(FleetConfig, UnknownKeyInLogs) {
   expect_invalid(
       "streets: [BROAD]\n"

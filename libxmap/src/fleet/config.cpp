@@ -80,8 +80,11 @@ std::vector<std::string> names(const YAML::Node& n, const std::string& key) {
 }
 
 void check_keys(const YAML::Node& map, const std::set<std::string>& allowed, const std::string& what) {
+  std::set<std::string> seen;
   for (const auto& kv : map) {
     std::string k = kv.first.as<std::string>();
+    // yaml-cpp keeps the first of a key written twice; the second would pass unread.
+    if (!seen.insert(k).second) throw Bad{fmt::format("'{}' is given twice in {}", k, what), kv.first.Mark()};
     if (!allowed.count(k)) {
       std::string list;
       for (const std::string& a : allowed) list += (list.empty() ? "" : ", ") + a;
