@@ -757,7 +757,7 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
     wait_for(pid);
   }
   if (!failure.ok()) return failure;
-  if (co.board_host == "127.0.0.1" && rb->board->most_busy() > co.jobs)
+  if (rb->board->most_busy() > co.jobs)
     return Error(Code::io, "the board let {} robots work at once with --jobs {}", rb->board->most_busy(), co.jobs);
   std::vector<Row> rows;
   std::lock_guard lock(rb->mu);
