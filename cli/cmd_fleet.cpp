@@ -553,6 +553,7 @@ struct TradeSums {
   uint64_t sent = 0, received = 0;
   uint64_t market_sent = 0, market_received = 0;  // the market protocol's part (HTTP)
   uint64_t git_received = 0, objects = 0;         // git's: the wire bytes, the objects
+  uint64_t git_pack = 0;                          // git's packs as stored (repeatable)
   std::map<std::string, double> cpu;
   size_t purchases = 0, nodes = 0, matched = 0, superseded = 0;
   std::string partners;
@@ -568,6 +569,7 @@ TradeSums sums_of(const json& trading) {
       s.received += get_or<uint64_t>(c, "bytes_received", 0);
       if (name == "downloading") {
         s.git_received += get_or<uint64_t>(c, "bytes_received", 0);
+        s.git_pack += get_or<uint64_t>(c, "pack_bytes", 0);
       } else {
         s.market_sent += get_or<uint64_t>(c, "bytes_sent", 0);
         s.market_received += get_or<uint64_t>(c, "bytes_received", 0);
@@ -594,8 +596,8 @@ struct Output {
 void write_headers(Output& o) {
   o.drives << "trial,arm,round,robot,street,log,condition,frames,localised,added,metres,dropouts,dropout_metres,"
               "longest_dropout,map_after_mapping,partners,purchases,nodes_bought,matched,superseded,market_bytes_sent,"
-              "market_bytes_received,git_objects,map_nodes,head\n";
-  o.wire << "trial,arm,round,robot,bytes_sent,bytes_received,git_bytes_received,served_bytes_sent,served_bytes_received\n";
+              "market_bytes_received,git_pack_bytes,git_objects,map_nodes,head\n";
+  o.wire << "trial,arm,round,robot,bytes_sent,bytes_received,git_wire_bytes_received,served_bytes_sent,served_bytes_received\n";
   o.dropouts << "trial,arm,round,robot,street,metres\n";
   o.timings << "trial,arm,round,robot,mapping_cpu,mapping_seconds,trade_cpu,trade_seconds,sampling_cpu,tendering_cpu,"
                "advising_cpu,downloading_cpu,merging_cpu,purchasing_cpu,serving_cpu\n";
@@ -616,15 +618,16 @@ void write_row(Output& o, const Row& r) {
   }
   std::string head = get_or<std::string>(r.trading, "head", get_or<std::string>(m, "head", ""));
   size_t map_nodes = get_or<size_t>(r.trading, "map_nodes", get_or<size_t>(m, "map_nodes", 0));
-  o.wire << fmt::format("{},{},{},{},{},{},{},{},{}\n", r.trial, csv_field(r.arm), r.round, r.robot, t.sent, t.received,
-                        t.git_received, get_or<uint64_t>(r.served, "bytes_sent", 0),
+  o.wire << fmt::format("{},{},{},{},{},{},{},{},{}\n", r.trial, csv_field(r.arm), r.round, r.robot, t.sent,
+                        t.received, t.git_received, get_or<uint64_t>(r.served, "bytes_sent", 0),
                         get_or<uint64_t>(r.served, "bytes_received", 0));
-  o.drives << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", r.trial,
+  o.drives << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", r.trial,
                           csv_field(r.arm), r.round, r.robot, r.street, r.log, r.condition,
                           get_or<size_t>(m, "frames", 0), get_or<size_t>(m, "localised", 0),
                           get_or<size_t>(m, "added", 0), num(get_or<double>(m, "metres", 0)), count, num(total),
                           num(longest), get_or<size_t>(m, "map_nodes", 0), csv_field(t.partners), t.purchases, t.nodes,
-                          t.matched, t.superseded, t.market_sent, t.market_received, t.objects, map_nodes, head);
+                          t.matched, t.superseded, t.market_sent, t.market_received, t.git_pack,
+                          t.objects, map_nodes, head);
   auto cpu = [&](const char* s) { return num(t.cpu.count(s) ? t.cpu[s] : 0); };
   o.timings << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", r.trial, csv_field(r.arm), r.round, r.robot,
                            num(get_or<double>(m, "cpu_seconds", 0)), num(get_or<double>(m, "seconds", 0)),
@@ -879,8 +882,9 @@ Status write_report(Coordinator& co, const std::vector<Row>& rows) {
       md << fmt::format("| {} | {:.0f} | {:.0f} |\n", arm, b.first / double(drives[arm]), b.second / double(drives[arm]));
   }
   md << "\nFiles: drives.csv (one line per robot and round), dropouts.csv (one line per drop-out): the same bytes "
-        "for the same seed, whatever --jobs and latency. timings.csv (CPU and wall time) and wire.csv (all bytes on "
-        "the wire, git's included) are not: git's progress messages, sent on a timer, vary by some hundred bytes.\n";
+        "for the same seed, whatever --jobs and latency; their git bytes are those of the packs received. "
+        "timings.csv (CPU and wall time) and wire.csv (all bytes on the wire, progress messages included) are "
+        "not: git sends progress on a timer, so its messages vary by some hundred bytes.\n";
   if (!gp.ok()) md << "\n(No plots: " << gp.status().message() << ".)\n";
   // The summary the case-study scripts read: one line per street and arm.
   std::ofstream sum(co.out / "summary.csv");

@@ -38,6 +38,7 @@ struct TradeArgs {
 struct StateCost {
   double seconds = 0, cpu_seconds = 0;
   uint64_t bytes_sent = 0, bytes_received = 0;
+  uint64_t pack_bytes = 0;  // the packs git received, as stored: repeatable, unlike the wire bytes
 };
 
 class Clock {
@@ -55,7 +56,7 @@ class Clock {
 
 nlohmann::json cost_json(const StateCost& c) {
   return {{"seconds", c.seconds}, {"cpu_seconds", c.cpu_seconds}, {"bytes_sent", c.bytes_sent},
-          {"bytes_received", c.bytes_received}};
+          {"bytes_received", c.bytes_received}, {"pack_bytes", c.pack_bytes}};
 }
 
 struct Seller {
@@ -298,6 +299,7 @@ int run_trade(Context& ctx, const TradeArgs& a) {
   }
   for (const Purchase& p : purchases) {
     costs["downloading"].bytes_received += p.bytes;
+    costs["downloading"].pack_bytes += p.pack_bytes;
     costs["downloading"].seconds += p.download_seconds;
     costs["downloading"].cpu_seconds += p.download_cpu;
     costs["merging"].seconds += p.merge_seconds;
@@ -358,7 +360,7 @@ int run_trade(Context& ctx, const TradeArgs& a) {
     for (const Purchase& p : purchases)
       j["purchases"].push_back({{"seller", p.seller}, {"product", p.product}, {"commit", p.commit.hex()},
                                 {"nodes", p.nodes.size()}, {"value", p.price.value}, {"bytes", p.bytes},
-                                {"objects", p.objects}, {"matched", p.merge.matched},
+                                {"pack_bytes", p.pack_bytes}, {"objects", p.objects}, {"matched", p.merge.matched},
                                 {"superseded", p.merge.superseded}});
     j["refused"] = nlohmann::json::array();
     for (const auto& [seller, why] : refused) j["refused"].push_back({{"seller", seller}, {"error", why}});
@@ -412,6 +414,7 @@ int run_central(Context& ctx, const TradeArgs& a) {
     if (!f.ok() && f.status().code() != Code::not_found) return report(ctx, f.status());
     if (f.ok()) {
       costs["downloading"].bytes_received += f->bytes;
+      costs["downloading"].pack_bytes += f->pack_bytes;
       received += f->objects;
       Oid theirs;
       for (const auto& [b, id] : f->branches)

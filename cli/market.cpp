@@ -507,6 +507,7 @@ Result<Purchase> buy(Context& ctx, const Hello& seller, const std::optional<Cata
   p.download_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   p.download_cpu = process_cpu_seconds() - c0;
   p.bytes = f.bytes;
+  p.pack_bytes = f.pack_bytes;
   p.objects = f.objects;
   if (!ref.empty()) {
     if (f.branches.empty())

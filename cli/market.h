@@ -186,6 +186,7 @@ struct Purchase {
   std::vector<Uuid> nodes;      // P_{j,k}: the nodes new to this map
   Price price;                  // m_{j,k}
   size_t bytes = 0, objects = 0;  // received over git
+  size_t pack_bytes = 0;      // the packs as stored (TransferProgress::pack_bytes)
   double download_seconds = 0, merge_seconds = 0;
   double download_cpu = 0, merge_cpu = 0;
   MergeStats merge;

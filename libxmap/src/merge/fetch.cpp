@@ -23,6 +23,7 @@ Result<FetchReport> verify_and_accept(Quarantine& q, const Format* format, const
   report.commits = commits.size();
   report.objects = q.stats().received_objects;
   report.bytes = q.stats().received_bytes;
+  report.pack_bytes = q.stats().pack_bytes;
   return report;
 }
 

@@ -128,6 +128,11 @@ class GitQuarantine final : public Quarantine {
     for (std::string& t : spec_text) specs.push_back(t.data());
     git_strarray refspecs{specs.data(), specs.size()};
     XMAP_GIT(git_remote_fetch(remote, &refspecs, &fo, nullptr), fmt::format("unable to fetch from '{}'", url));
+    {  // the quarantine is a fresh repository: every pack in it came now
+      std::error_code ec;
+      for (const auto& e : fs::directory_iterator(dir_ + "/objects/pack", ec))
+        if (e.path().extension() == ".pack") stats_.pack_bytes += size_t(e.file_size(ec));
+    }
     git_buf head = GIT_BUF_INIT;
     if (git_remote_default_branch(&head, remote) == 0 && head.ptr) {
       std::string h = head.ptr;

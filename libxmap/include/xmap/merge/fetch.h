@@ -10,6 +10,7 @@ struct FetchReport {
   std::string head_branch;                             // the peer's HEAD branch
   size_t commits = 0;                                  // new commits verified
   size_t objects = 0, bytes = 0;                       // received over the wire
+  size_t pack_bytes = 0;                               // the packs as stored (TransferProgress)
 };
 
 // Fetches `url` into quarantine, verifies every new commit (verify_commit) against `format`,

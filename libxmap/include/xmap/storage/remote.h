@@ -13,7 +13,11 @@ namespace xmap {
 
 struct TransferProgress {
   size_t total_objects = 0, received_objects = 0, indexed_objects = 0;
-  size_t received_bytes = 0;
+  size_t received_bytes = 0;  // everything the peer sent, as libgit2 counts it
+  // The packs received, as stored (a thin pack completed with its bases). Unlike
+  // received_bytes, which includes progress messages git sends on a timer, this repeats exactly
+  // for the same objects from the same peer.
+  size_t pack_bytes = 0;
 };
 
 struct FetchOptions {
