@@ -265,7 +265,9 @@ void stop_serving(Serving& s) {
 }
 
 // The trading state: xmap trade against the peers, as a user would run it.
-Result<json> trade(const json& plan, const std::vector<std::string>& peers, size_t k, const std::string& log_dir) {
+// `tag` names its output file; it runs at `offset` seconds into round k of the fleet's clock.
+Result<json> trade(const json& plan, const std::vector<std::string>& peers, size_t k, const std::string& log_dir,
+                   const char* tag, int64_t offset) {
   const json& t = plan.at("trade");
   const std::string name = plan.at("robot").get<std::string>();
   std::vector<std::string> argv = {(executable_dir() / "xmap").string(), "-C", plan.at("repo").get<std::string>(),
@@ -288,10 +290,10 @@ Result<json> trade(const json& plan, const std::vector<std::string>& peers, size
     opt("--window", std::to_string(t.at("window").get<unsigned>()));
   }
   argv.push_back("--json");
-  std::string out = (fs::path(log_dir) / fmt::format("{}.trade-{}.json", name, k)).string();
+  std::string out = (fs::path(log_dir) / fmt::format("{}.{}-{}.json", name, tag, k)).string();
   std::error_code ec;
   fs::remove(out, ec);
-  int64_t time = plan.at("rounds")[k].at("time").get<int64_t>() + 1800;
+  int64_t time = plan.at("rounds")[k].at("time").get<int64_t>() + offset;
   auto w0 = std::chrono::steady_clock::now();
   XMAP_ASSIGN(Finished f, run(argv, "", {"GIT_COMMITTER_DATE=" + date_env(time), "GIT_AUTHOR_DATE=" + date_env(time)}, out));
   double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
@@ -351,6 +353,10 @@ int run_robot(Context& ctx, const FleetArgs& a) {
   const std::string repo_dir = plan.at("repo").get<std::string>();
   const std::string log_dir = plan.at("logs").get<std::string>();
   const bool trades = !plan.at("strategy").get<std::string>().empty();
+  // CENTRAL: no shop and no server of its own; it pushes to and pulls from the fleet's one
+  // git server (the coordinator's), in its publishing and trading states.
+  const std::string central = plan.value("central", "");
+  const bool serves = trades && central.empty();
   const size_t rounds = plan.at("rounds").size();
   auto repo = Repository::open(repo_dir);
   if (!repo.ok()) return fail(repo.status());
@@ -359,7 +365,7 @@ int run_robot(Context& ctx, const FleetArgs& a) {
 
   Serving serving;
   std::vector<std::string> peers;
-  if (trades) {
+  if (serves) {
     if (Status p = publish_to_shop(plan, **policy, log_dir, kEpoch - 1800); !p.ok()) return fail(p);
     auto s = start_serving(plan, log_dir);
     if (!s.ok()) return fail(s.status());
@@ -404,13 +410,19 @@ int run_robot(Context& ctx, const FleetArgs& a) {
     if (s.ok())
       s = step(fleet::State::publishing, k, [&]() -> Result<json> {
         if (!trades) return json::object();
+        // CENTRAL pushes its foray here, robot after robot (the board serialises this state),
+        // merging what those before it pushed.
+        if (!central.empty()) return trade(plan, {central}, k, log_dir, "push", 900);
         XMAP_TRY(publish_to_shop(plan, **policy, log_dir, round.at("time").get<int64_t>() + 900));
         return json::object();
       });
     if (s.ok())
       s = step(fleet::State::trading, k, [&]() -> Result<json> {
         if (!trades) return json::object();
-        XMAP_ASSIGN(json r, trade(plan, peers, k, log_dir));
+        // CENTRAL pulls what every robot pushed (a fast-forward: the server's branch descends
+        // from this robot's push).
+        XMAP_ASSIGN(json r, central.empty() ? trade(plan, peers, k, log_dir, "trade", 1800)
+                                            : trade(plan, {central}, k, log_dir, "pull", 1800));
         XMAP_ASSIGN(Repository fresh, Repository::open(repo_dir));
         XMAP_ASSIGN(Oid head, fresh.head());
         XMAP_ASSIGN(CommitInfo info, fresh.read_commit(head));
@@ -531,6 +543,7 @@ struct Row {
   size_t trial = 0, round = 0;
   std::string arm, robot, street, log, condition;
   json mapping, trading, served;
+  json pushing;  // CENTRAL: the trade of its publishing state (the push); else empty
 };
 
 std::string csv_field(const std::string& s) {
@@ -559,9 +572,8 @@ struct TradeSums {
   std::string partners;
 };
 
-TradeSums sums_of(const json& trading) {
-  TradeSums s;
-  if (!trading.is_object() || !trading.contains("trade")) return s;
+void add_trade(TradeSums& s, const json& trading) {
+  if (!trading.is_object() || !trading.contains("trade")) return;
   const json& t = trading["trade"];
   if (t.contains("states"))
     for (const auto& [name, c] : t["states"].items()) {
@@ -574,7 +586,7 @@ TradeSums sums_of(const json& trading) {
         s.market_sent += get_or<uint64_t>(c, "bytes_sent", 0);
         s.market_received += get_or<uint64_t>(c, "bytes_received", 0);
       }
-      s.cpu[name] = get_or<double>(c, "cpu_seconds", 0);
+      s.cpu[name] += get_or<double>(c, "cpu_seconds", 0);
     }
   if (t.contains("purchases"))
     for (const json& p : t["purchases"]) {
@@ -586,6 +598,18 @@ TradeSums sums_of(const json& trading) {
     }
   if (t.contains("partners"))
     for (const json& p : t["partners"]) s.partners += (s.partners.empty() ? "" : " ") + p.get<std::string>();
+  if (get_or<std::string>(t, "strategy", "") == "central") {  // one server, no purchases
+    s.nodes += get_or<size_t>(t, "inserted", 0);
+    s.objects += get_or<size_t>(t, "objects", 0);
+    s.matched += get_or<size_t>(t, "matched", 0);
+  }
+}
+
+// A drive's trading: its trade, and for CENTRAL the push before it.
+TradeSums sums_of(const Row& r) {
+  TradeSums s;
+  add_trade(s, r.pushing);
+  add_trade(s, r.trading);
   return s;
 }
 
@@ -600,12 +624,12 @@ void write_headers(Output& o) {
   o.wire << "trial,arm,round,robot,bytes_sent,bytes_received,git_wire_bytes_received,served_bytes_sent,served_bytes_received\n";
   o.dropouts << "trial,arm,round,robot,street,metres\n";
   o.timings << "trial,arm,round,robot,mapping_cpu,mapping_seconds,trade_cpu,trade_seconds,sampling_cpu,tendering_cpu,"
-               "advising_cpu,downloading_cpu,merging_cpu,purchasing_cpu,serving_cpu\n";
+               "advising_cpu,downloading_cpu,merging_cpu,purchasing_cpu,pushing_cpu,serving_cpu\n";
 }
 
 void write_row(Output& o, const Row& r) {
   const json& m = r.mapping;
-  TradeSums t = sums_of(r.trading);
+  TradeSums t = sums_of(r);
   std::vector<double> drops = get_or<std::vector<double>>(m, "dropouts", {});
   double total = 0, longest = 0;
   size_t count = 0;
@@ -629,11 +653,11 @@ void write_row(Output& o, const Row& r) {
                           t.matched, t.superseded, t.market_sent, t.market_received, t.git_pack,
                           t.objects, map_nodes, head);
   auto cpu = [&](const char* s) { return num(t.cpu.count(s) ? t.cpu[s] : 0); };
-  o.timings << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", r.trial, csv_field(r.arm), r.round, r.robot,
-                           num(get_or<double>(m, "cpu_seconds", 0)), num(get_or<double>(m, "seconds", 0)),
-                           num(get_or<double>(r.trading, "cpu_seconds", 0)), num(get_or<double>(r.trading, "seconds", 0)),
-                           cpu("sampling"), cpu("tendering"), cpu("advising"), cpu("downloading"), cpu("merging"),
-                           cpu("purchasing"), num(get_or<double>(r.served, "cpu_seconds", 0)));
+  auto both = [&](const char* key) { return get_or<double>(r.trading, key, 0) + get_or<double>(r.pushing, key, 0); };
+  o.timings << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", r.trial, csv_field(r.arm), r.round,
+                           r.robot, num(get_or<double>(m, "cpu_seconds", 0)), num(get_or<double>(m, "seconds", 0)),
+                           num(both("cpu_seconds")), num(both("seconds")), cpu("sampling"), cpu("tendering"),
+                           cpu("advising"), cpu("downloading"), cpu("merging"), cpu("purchasing"), cpu("pushing"), num(get_or<double>(r.served, "cpu_seconds", 0)));
 }
 
 struct Coordinator {
@@ -646,6 +670,7 @@ struct Coordinator {
   std::string board_host = "127.0.0.1";
   std::unique_ptr<net::Server> server;
   std::shared_ptr<Runs> runs = std::make_shared<Runs>();
+  std::string central_csv;  // CENTRAL's server, one line per run
 };
 
 Status init_repo(const fs::path& dir, const std::string& agent, const fleet::Config& c, const std::string& log) {
@@ -663,6 +688,48 @@ Status make_shop(const fs::path& work, const fs::path& shop, const std::string& 
   return git({"-C", shop.string(), "config", "pack.threads", "1"}, log);
 }
 
+// CENTRAL's one server: a bare repository with xmap's pre-receive hook behind `git daemon
+// --enable=receive-pack` (pushes are compare-and-swap on the branch, as git's always are),
+// behind a delaying, counting proxy like every robot's server.
+struct Central {
+  pid_t daemon = 0;
+  std::unique_ptr<net::TcpProxy> proxy;
+  std::string url;
+  json counters() const {
+    return {{"cpu_seconds", daemon > 0 ? proc_cpu(daemon, true) : 0.0},
+            {"bytes_sent", proxy ? proxy->bytes_down() : 0},
+            {"bytes_received", proxy ? proxy->bytes_up() : 0},
+            {"connections", proxy ? proxy->connections() : 0}};
+  }
+  ~Central() { stop(); }
+  void stop() {
+    if (daemon > 0) {
+      ::kill(daemon, SIGTERM);
+      wait_for(daemon);
+      daemon = 0;
+    }
+    if (proxy) proxy->stop();
+  }
+};
+
+Status start_central(Central& s, const fs::path& dir, const fleet::Config& c, unsigned latency_ms,
+                     const std::string& host, const std::string& log) {
+  fs::path repo = dir / "central.xmap";
+  XMAP_TRY(init_repo(repo, "central", c, log));
+  XMAP_ASSIGN(Finished h, run({(executable_dir() / "xmap").string(), "-C", repo.string(), "hooks", "install"}, "", {}, log));
+  if (h.code != 0) return Error(Code::io, "xmap hooks install exited {}:{}", h.code, tail_of(log));
+  XMAP_ASSIGN(uint16_t port, free_port(host));
+  XMAP_ASSIGN(s.daemon, spawn({"/usr/bin/git", "daemon", "--reuseaddr", "--export-all", "--enable=receive-pack",
+                               "--informative-errors", "--listen=" + host, "--port=" + std::to_string(port),
+                               "--base-path=" + dir.string(), dir.string()},
+                              "", {}, (dir / "central.daemon.log").string()));
+  for (int i = 0; i < 400 && !accepts(host, port); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(25));
+  if (!accepts(host, port)) return Error(Code::io, "git daemon for CENTRAL did not listen:{}", tail_of((dir / "central.daemon.log").string()));
+  XMAP_ASSIGN(s.proxy, net::TcpProxy::start(port, std::chrono::milliseconds(latency_ms), host));
+  s.url = fmt::format("git://{}:{}/central.xmap", host, s.proxy->port());
+  return Status::Ok();
+}
+
 // One trial of one arm: fresh repositories, one robot process each, until the board is done.
 Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm& arm) {
   const fleet::Config& c = co.config;
@@ -673,14 +740,21 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
   if (ec) return Error(Code::io, "unable to make '{}': {}", dir.string(), ec.message());
   auto rb = std::make_shared<RunBoard>();
   rb->board = std::make_unique<fleet::Board>(c.robots, c.rounds, co.jobs);
-  rb->traders = arm.trades() ? c.robots.size() : 0;
+  const bool central = arm.strategy == "central";
+  rb->traders = arm.trades() && !central ? c.robots.size() : 0;
   std::string log = (dir / "setup.log").string();
+  Central server;
+  if (central) {
+    XMAP_TRY(start_central(server, dir, c, c.latency_ms, co.board_host, log));
+    rb->board->serialise(fleet::State::publishing);
+  }
   for (size_t i = 0; i < c.robots.size(); ++i) {
     const std::string& name = c.robots[i];
     fs::path repo = fs::absolute(dir / (name + ".xmap"));
     fs::path shop = fs::absolute(dir / (name + ".shop.git"));
     XMAP_TRY(init_repo(repo, name, c, log));
-    if (arm.trades()) XMAP_TRY(make_shop(repo, shop, log));
+    if (arm.trades() && !central) XMAP_TRY(make_shop(repo, shop, log));
+    if (central) XMAP_TRY(git({"-C", repo.string(), "remote", "add", "central", server.url}, log));
     json rounds = json::array();
     for (size_t k = 0; k < c.rounds; ++k) {
       const fleet::Drive& d = co.plan.trials[trial][k][i];
@@ -694,6 +768,7 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
               {"trial", trial},
               {"arm", arm.name},
               {"strategy", arm.strategy},
+              {"central", central ? "central" : ""},  // the remote
               {"repo", repo.string()},
               {"shop", shop.string()},
               {"logs", fs::absolute(dir).string()},
@@ -760,6 +835,13 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
     wait_for(pid);
   }
   if (!failure.ok()) return failure;
+  if (central) {
+    json sc = server.counters();
+    server.stop();
+    co.central_csv += fmt::format("{},{},{},{},{},{},{},{}\n", trial, csv_field(arm.name), c.robots.size(), c.rounds,
+                                  num(sc["cpu_seconds"].get<double>()), sc["bytes_sent"].get<uint64_t>(),
+                                  sc["bytes_received"].get<uint64_t>(), sc["connections"].get<uint64_t>());
+  }
   if (rb->board->most_busy() > co.jobs)
     return Error(Code::io, "the board let {} robots work at once with --jobs {}", rb->board->most_busy(), co.jobs);
   std::vector<Row> rows;
@@ -772,12 +854,21 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
       r.street = d.street, r.log = d.log, r.condition = d.condition;
       r.mapping = rb->reports[{d.robot, fmt::format("mapping {}", k)}];
       r.trading = rb->reports[{d.robot, fmt::format("trading {}", k)}];
+      if (arm.strategy == "central") r.pushing = rb->reports[{d.robot, fmt::format("publishing {}", k)}];
       // What a robot served in round k is told when it enters mapping k + 1 (or at the end).
       r.served = k + 1 < c.rounds ? get_or<json>(rb->reports[{d.robot, fmt::format("mapping {}", k + 1)}],
                                                  "served_before", json::object())
                                   : rb->finals[d.robot];
       rows.push_back(std::move(r));
     }
+  if (central) {  // no lost update: every robot ends where the server's branch is
+    XMAP_ASSIGN(Repository cr, Repository::open((dir / "central.xmap").string()));
+    XMAP_ASSIGN(Oid head, cr.head());
+    for (const Row& r : rows)
+      if (r.round + 1 == c.rounds && get_or<std::string>(r.trading, "head", "") != head.hex())
+        return Error(Code::io, "trial {}, arm {}: {} ended at {}, the CENTRAL server at {}", trial, arm.name, r.robot,
+                     get_or<std::string>(r.trading, "head", "?"), head.hex());
+  }
   return rows;
 }
 
@@ -816,7 +907,7 @@ Status write_report(Coordinator& co, const std::vector<Row>& rows) {
     auto& m = map_size[r.arm][r.round];
     m.first += double(get_or<size_t>(r.trading, "map_nodes", get_or<size_t>(r.mapping, "map_nodes", 0)));
     m.second += 1;
-    TradeSums t = sums_of(r.trading);
+    TradeSums t = sums_of(r);
     bytes[r.arm].first += double(t.received);
     bytes[r.arm].second += double(t.sent);
     ++drives[r.arm];
@@ -917,9 +1008,6 @@ int run_fleet(Context& ctx, const FleetArgs& a) {
   if (config.netns)
     return report(ctx, Error(Code::invalid, "{}: netns: true is not supported by this build of xmap fleet run "
                                             "(xmap-fleet(1), LIMITS)", a.file));
-  for (const fleet::Arm& arm : config.arms)
-    if (arm.strategy == "central")
-      return report(ctx, Error(Code::invalid, "{}: the central arm is not supported by xmap fleet run yet", a.file));
   std::error_code ec;
   if (a.out.empty()) return report(ctx, Error(Code::invalid, "--out DIR is required"));
   if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec) && !a.force)
@@ -1012,6 +1100,11 @@ int run_fleet(Context& ctx, const FleetArgs& a) {
       all.insert(all.end(), std::make_move_iterator(rows.begin()), std::make_move_iterator(rows.end()));
     }
   o.drives.close(), o.dropouts.close(), o.timings.close(), o.wire.close();
+  if (!co.central_csv.empty()) {
+    std::ofstream cs(co.out / "central.csv");
+    cs << "trial,arm,robots,rounds,server_cpu,bytes_sent,bytes_received,connections\n" << co.central_csv;
+    if (!cs) return report(ctx, Error(Code::io, "unable to write under '{}'", a.out));
+  }
   if (!o.drives || !o.dropouts || !o.timings || !o.wire) return report(ctx, Error(Code::io, "unable to write under '{}'", a.out));
   if (Status s = write_report(co, all); !s.ok()) return report(ctx, s);
   *ctx.out << fmt::format("fleet '{}': {} drives written to {}\n", config.name, all.size(), a.out);

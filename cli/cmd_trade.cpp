@@ -399,8 +399,11 @@ int run_trade(Context& ctx, const TradeArgs& a) {
 int run_central(Context& ctx, const TradeArgs& a) {
   if (a.peers.size() != 1)
     return report(ctx, Error(Code::invalid, "the central strategy trades with exactly one server (got {})", a.peers.size()));
-  const std::string& url = a.peers.front();
   XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  // A configured remote names the server in merge commits (as pull does): its URL may change
+  // between runs (a port), the history should not.
+  XMAP_ASSIGN_OR_REPORT(const std::string url, remote_url(repo.git_dir(), a.peers.front()));
+  XMAP_ASSIGN_OR_REPORT(const bool configured, is_remote(repo.git_dir(), a.peers.front()));
   XMAP_ASSIGN_OR_REPORT(PatchOptions commit, patch_options(ctx, repo, a.agent, ""));
   std::map<std::string, StateCost> costs;
   size_t attempts = 0, received = 0;
@@ -420,7 +423,7 @@ int run_central(Context& ctx, const TradeArgs& a) {
       for (const auto& [b, id] : f->branches)
         if (b == f->head_branch) theirs = id;
       Clock merging;
-      XMAP_ASSIGN_OR_REPORT(MergeResult m, merge_fetched(ctx, theirs, url, commit));
+      XMAP_ASSIGN_OR_REPORT(MergeResult m, merge_fetched(ctx, theirs, configured ? a.peers.front() + "/" + f->head_branch : url, commit));
       merged.matched += m.stats.matched;
       merged.inserted += m.stats.inserted;
       merging.add_to(costs["merging"]);
@@ -453,7 +456,7 @@ int run_central(Context& ctx, const TradeArgs& a) {
 void setup_trade(CLI::App& app, Context& ctx) {
   auto a = std::make_shared<TradeArgs>();
   CLI::App* cmd = app.add_subcommand("trade", "Trade map data with peers: tender, choose, buy, merge");
-  cmd->add_option("PEER", a->peers, "Market endpoints HOST:PORT (central: the server's git URL)")->required();
+  cmd->add_option("PEER", a->peers, "Market endpoints HOST:PORT (central: the server's git URL or remote)")->required();
   cmd->add_option("--strategy", a->strategy,
                   "all, bandit-explore, bandit-exploit, bandit-explore-exploit (default) or central");
   cmd->add_option("--shopping", a->shopping, "Buy products: current, window or recommend (default: the whole map)");

@@ -10,17 +10,17 @@ streets: [ST-ANNES, BEVINGTON]
 robots: 3
 rounds: 2
 logs: {frames: 12, spacing: 2.0}
-arms: [ebn, all, bandit-explore-exploit]
+arms: [ebn, all, bandit-explore-exploit, central]
 trials: 1
 seed: 5
 YAML
 
 test_expect_success 'a small fleet runs every arm and writes its results' '
 	xmap fleet run fleet.yaml --out one --jobs 2 --cache cache >out 2>err &&
-	grep "fleet .t2700.: 18 drives written to one" out &&
-	test_line_count = 19 one/drives.csv &&
+	grep "fleet .t2700.: 24 drives written to one" out &&
+	test_line_count = 25 one/drives.csv &&
 	head -1 one/drives.csv | grep "^trial,arm,round,robot,street,log,condition,frames,localised" &&
-	for arm in ebn all bandit-explore-exploit; do
+	for arm in ebn all bandit-explore-exploit central; do
 		test "$(grep -c ",$arm," one/drives.csv)" = 6 || return 1
 	done &&
 	test -s one/dropouts.csv && test -s one/timings.csv && test -s one/wire.csv &&
@@ -37,6 +37,20 @@ test_expect_success 'trading robots bought from each other over git and the mark
 	git -C one/runs/trial-0/all/robot1.xmap log --format=%s | grep "^Merge\|^Foray" &&
 	git -C one/runs/trial-0/all/robot1.xmap fsck --strict &&
 	(cd one/runs/trial-0/all/robot1.xmap && xmap fsck >/dev/null)
+'
+
+test_expect_success 'CENTRAL robots push to and pull from one git daemon, and end where it is' '
+	test_line_count = 2 one/central.csv &&
+	awk -F, "NR == 2 && \$3 == 3 && \$4 == 2 && \$6 > 0 && \$7 > 0 { ok = 1 } END { exit !ok }" one/central.csv &&
+	d=one/runs/trial-0/central &&
+	git -C $d/central.xmap fsck --strict &&
+	test -x $d/central.xmap/hooks/pre-receive &&
+	for r in robot1 robot2 robot3; do
+		test "$(git -C $d/$r.xmap rev-parse HEAD)" = "$(git -C $d/central.xmap rev-parse HEAD)" || return 1
+	done &&
+	git -C $d/central.xmap log --format=%s | grep "^Merge" &&
+	awk -F, "\$2 == \"central\" && \$3 == 1 && \$18 == 0 { exit 1 }" one/drives.csv &&
+	test -z "$(ls $d/*.shop.git 2>/dev/null)"
 '
 
 test_expect_success 'the same seed gives byte-identical results with --jobs 1 and 100 ms of latency' '

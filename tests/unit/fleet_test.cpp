@@ -524,6 +524,33 @@ TEST(FleetBoard, OneJobAdmitsOneBusyRobotButAnyNumberPublishing) {
   EXPECT_EQ(b.most_busy(), 1u);
 }
 
+TEST(FleetBoard, SerialisedStateAdmitsRobotsOneByOneInFleetOrder) {
+  Board b(kThree, 2, 3);
+  b.serialise(State::publishing);
+  for (const std::string& r : kThree) expect_go(b, r, State::mapping, 0);
+  for (const std::string& r : kThree) expect_exit(b, r, State::mapping, 0);
+  // robot3 and robot2 ask first, but robot1 goes first, then robot2, then robot3.
+  expect_wait(b, "robot3", State::publishing, 0);
+  expect_wait(b, "robot2", State::publishing, 0);
+  expect_go(b, "robot1", State::publishing, 0);
+  expect_wait(b, "robot2", State::publishing, 0);  // robot1 is in it, not out of it
+  expect_exit(b, "robot1", State::publishing, 0);
+  expect_wait(b, "robot3", State::publishing, 0);
+  expect_go(b, "robot2", State::publishing, 0);
+  expect_exit(b, "robot2", State::publishing, 0);
+  expect_go(b, "robot3", State::publishing, 0);
+  expect_exit(b, "robot3", State::publishing, 0);
+  // Other states are not serialised: all three trade at once with three jobs.
+  for (const std::string& r : kThree) expect_go(b, r, State::trading, 0);
+  EXPECT_EQ(b.most_busy(), 3u);
+  for (const std::string& r : kThree) expect_exit(b, r, State::trading, 0);
+  // And the order holds in the next round too.
+  for (const std::string& r : kThree) expect_go(b, r, State::mapping, 1);
+  for (const std::string& r : kThree) expect_exit(b, r, State::mapping, 1);
+  expect_wait(b, "robot2", State::publishing, 1);
+  expect_go(b, "robot1", State::publishing, 1);
+}
+
 TEST(FleetBoard, Errors) {
   Board b(kThree, 2, 1);
   // Out of order: trading 0 before mapping 0.

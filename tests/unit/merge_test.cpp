@@ -144,6 +144,34 @@ TEST(Merge, UnionIsSymmetricAndIdempotent) {
   EXPECT_EQ(*fleet.on(3).head(), head3);
 }
 
+TEST(Merge, FastForwardCountsWhatItBrings) {
+  testing::TempDir d;
+  Fleet fleet(d.path() + "/r", 2);
+  std::mt19937_64 rng(5);
+  PatchInput p;
+  std::vector<Uuid> ids;
+  for (int i = 0; i < 4; ++i) {
+    Node n = testing::make_node(rng, 2, 0);
+    ASSERT_TRUE(canonicalize(n).ok());
+    ids.push_back(n.id);
+    p.inserts.push_back({n, size_t(i + 1)});
+  }
+  ASSERT_TRUE(record_patch(fleet.on(0), p, "in", opts(0)).ok());
+  auto first = fleet.trade_result(1, 0, MergePolicy::union_);
+  ASSERT_TRUE(first.ok()) << first.status().message();
+  EXPECT_EQ(first->kind, MergeResult::Kind::fast_forward);
+  EXPECT_EQ(first->stats.inserted, 4u);
+  EXPECT_EQ(first->stats.deleted, 0u);
+  PatchInput del;
+  del.deletes = {{ids[2], 1}};
+  ASSERT_TRUE(record_patch(fleet.on(0), del, "in", opts(0)).ok());
+  auto second = fleet.trade_result(1, 0, MergePolicy::union_);
+  ASSERT_TRUE(second.ok()) << second.status().message();
+  EXPECT_EQ(second->kind, MergeResult::Kind::fast_forward);
+  EXPECT_EQ(second->stats.inserted, 0u);
+  EXPECT_EQ(second->stats.deleted, 1u);
+}
+
 // Randomised commutation verification (Section IV-G) on the real merge: robots record and
 // delete at random and trade in random pairs, with some trades dropped; once everyone has
 // traded with everyone, all states are one, and it is exactly the union of what was recorded

@@ -24,6 +24,11 @@ Board::Board(std::vector<std::string> robots, size_t rounds, size_t jobs)
   for (const std::string& r : robots_) exited_[r] = -1;
 }
 
+void Board::serialise(State state) {
+  std::lock_guard lock(mu_);
+  serial_[size_t(state)] = true;
+}
+
 Board::Answer Board::enter(const std::string& robot, State state, size_t semaphore) {
   std::lock_guard lock(mu_);
   auto e = exited_.find(robot);
@@ -39,6 +44,12 @@ Board::Answer Board::enter(const std::string& robot, State state, size_t semapho
                                semaphore, e->second)};
   for (const auto& [other, last] : exited_)
     if (last < s - 1) return {false, ""};  // the entry point: wait for the slowest
+  if (serial_[size_t(state)]) {
+    for (const std::string& before : robots_) {
+      if (before == robot) break;
+      if (exited_[before] < s) return {false, ""};  // its turn has not come
+    }
+  }
   if (busy(state) && busy_ >= jobs_) return {false, ""};
   inside_[robot] = s;
   if (busy(state)) most_busy_ = std::max(most_busy_, ++busy_);

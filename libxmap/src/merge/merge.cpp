@@ -4,6 +4,7 @@
 #include <map>
 #include <set>
 
+#include "xmap/merge/diff.h"
 #include "xmap/model/codec.h"
 
 namespace xmap {
@@ -345,6 +346,11 @@ Result<MergeResult> merge_into_head(Repository& repo, const Oid& theirs, const M
   XMAP_TRY(check_same_format(repo, our_commit.tree, their_commit.tree));
   if (*base == ours) {
     // Fast-forward: their history contains ours, so their state is the join.
+    // What it brings, counted as a merge would: O(change).
+    XMAP_ASSIGN(NodeDiff brought, diff_states(repo, our_commit.tree, their_commit.tree));
+    result.stats.inserted = brought.inserted.size();
+    result.stats.deleted = brought.deleted.size();
+    result.stats.superseded = brought.superseded.size();
     XMAP_TRY(repo.update_head(ours, theirs, "xmap: fast-forward"));
     result.kind = MergeResult::Kind::fast_forward;
     result.head = their_commit;

@@ -29,6 +29,11 @@ class Board {
  public:
   Board(std::vector<std::string> robots, size_t rounds, size_t jobs);
 
+  // Robots enter `state` one at a time, in the order of `robots`: each only after every robot
+  // before it has left the step (and whatever `jobs` is). CENTRAL pushes its forays this way,
+  // so that what the server holds after each push is the same in every run.
+  void serialise(State state);
+
   // Asks to enter (state, semaphore = round). True when admitted: every robot has exited the
   // step before (the previous state of this round, or trading of the last round) and a job is
   // free for a busy state. A robot asking again for the step it is in is admitted again.
@@ -53,6 +58,7 @@ class Board {
   mutable std::mutex mu_;
   std::vector<std::string> robots_;
   size_t rounds_, jobs_;
+  bool serial_[kStatesPerRound] = {false, false, false};
   std::map<std::string, long long> exited_;   // the last step each robot exited; -1 none
   std::map<std::string, long long> inside_;   // the step a robot is in; absent when between
   size_t busy_ = 0, most_busy_ = 0;
