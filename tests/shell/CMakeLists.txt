@@ -20,6 +20,7 @@ set(XMAP_SHELL_TESTS
   t2500-vision
   t2600-market
   t2700-fleet
+  t2800-central-load
 )
 foreach(t ${XMAP_SHELL_TESTS})
   add_test(NAME shell/${t} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${t}.sh)
