@@ -730,6 +730,12 @@ Status start_central(Central& s, const fs::path& dir, const fleet::Config& c, un
   return Status::Ok();
 }
 
+const fleet::LogSpec& spec_of(const fleet::Plan& plan, const std::string& id) {
+  for (const fleet::LogSpec& l : plan.logs)
+    if (l.id == id) return l;
+  throw std::logic_error("a drive of a log the plan does not have: " + id);  // make_plan's invariant
+}
+
 // One trial of one arm: fresh repositories, one robot process each, until the board is done.
 Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm& arm) {
   const fleet::Config& c = co.config;
@@ -761,7 +767,7 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
       rounds.push_back({{"log", d.log},
                         {"street", d.street},
                         {"condition", d.condition},
-                        {"cache", fs::absolute(co.cache_dir / (d.log + ".xflog")).string()},
+                        {"cache", fs::absolute(co.cache_dir / fleet::log_file_name(spec_of(co.plan, d.log))).string()},
                         {"time", kEpoch + int64_t(k) * 3600}});
     }
     json p = {{"robot", name},
@@ -1058,7 +1064,7 @@ int run_fleet(Context& ctx, const FleetArgs& a) {
     Progress progress(ctx, "logs", plan.logs.size());
     auto c0 = std::chrono::steady_clock::now();
     for (const fleet::LogSpec& l : plan.logs) {
-      fs::path file = co.cache_dir / (l.id + ".xflog");
+      fs::path file = co.cache_dir / fleet::log_file_name(l);
       if (!fs::exists(file, ec)) {
         XMAP_ASSIGN_OR_REPORT(fleet::CachedLog log, fleet::make_log(*w, *loc, config, l, co.jobs));
         if (Status s = fleet::write_log(log, file); !s.ok()) return report(ctx, s);

@@ -939,6 +939,16 @@ TEST(FleetCache, EbnDrivesACachedLogAsItDrivesTheRenderedFrames) {
   }
 }
 
+TEST(FleetCache, LogFileNamesTellDrivesOfOneIdApart) {
+  LogSpec a{"ST-ANNES-03", "ST-ANNES", "dusk", 0x1f2e};
+  LogSpec b = a, c = a;
+  b.condition = "dawn";
+  c.seed = 0x1f2f;
+  EXPECT_EQ(log_file_name(a), "ST-ANNES-03-dusk-1f2e.xflog");
+  EXPECT_NE(log_file_name(a), log_file_name(b));
+  EXPECT_NE(log_file_name(a), log_file_name(c));
+}
+
 TEST(FleetCache, KeyMovesWithWhatFeaturesDependOn) {
   const Config a = cache_config();
   const std::string features = vision::FeatureParams{}.serialize();

@@ -215,4 +215,8 @@ std::string cache_key(const Config& c, const std::string& features, const std::s
   return fmt::format("{:016x}", h);
 }
 
+std::string log_file_name(const LogSpec& log) {
+  return fmt::format("{}-{}-{:x}.xflog", log.id, log.condition, log.seed);
+}
+
 }  // namespace xmap::fleet

@@ -54,4 +54,8 @@ vision::ForayFrame foray_frame(const CachedFrame& f, const vision::Localiser& lo
 // for another setting is never read.
 std::string cache_key(const Config& config, const std::string& features, const std::string& vocabulary);
 
+// The file of a log in the cache: its id, condition and seed, so that one cache directory can
+// serve fleets whose plans give one id another drive ("ST-ANNES-03-dusk-1f2e.xflog").
+std::string log_file_name(const LogSpec& log);
+
 }  // namespace xmap::fleet
