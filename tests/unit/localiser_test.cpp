@@ -218,6 +218,50 @@ TEST(Localiser, VerdictIsTheSameWhicheverSideAsks) {
   EXPECT_TRUE((*ab)[0].pose == (*ba)[0].pose);
 }
 
+TEST(Localiser, ProductNeighbourhoodBoundsTheMatchersPairs) {
+  using L = std::optional<std::string>;
+  EXPECT_TRUE(within_products(L("BROAD/04"), L("BROAD/04"), 1));
+  EXPECT_TRUE(within_products(L("BROAD/04"), L("BROAD/05"), 1));
+  EXPECT_TRUE(within_products(L("BROAD/05"), L("BROAD/04"), 1));
+  EXPECT_FALSE(within_products(L("BROAD/04"), L("BROAD/06"), 1));
+  EXPECT_TRUE(within_products(L("BROAD/04"), L("BROAD/06"), 2));
+  EXPECT_TRUE(within_products(L("BROAD/04"), L("BROAD/04x"), 0));  // not a block number
+  EXPECT_FALSE(within_products(L("BROAD/04"), L("ORI/04"), 1));     // another street
+  EXPECT_TRUE(within_products(L("BROAD/04"), L("ORI/04"), -1));     // no bound
+  EXPECT_TRUE(within_products(L("BROAD/04"), std::nullopt, 1));    // unlabelled: verified
+  EXPECT_TRUE(within_products(L("cam-1"), L("BROAD/09"), 1));      // not a street block
+  EXPECT_TRUE(within_products(L("BROAD/"), L("BROAD/09"), 1));
+  EXPECT_TRUE(within_products(L("/09"), L("BROAD/09"), 1));
+
+  // The matcher leaves pairs outside the neighbourhood unverified, whatever they show: the
+  // same frame twice, labelled on two streets, is no pair; on one block, it is.
+  auto vocab = vocabulary();
+  ASSERT_TRUE(vocab);
+  auto frames = cube_frames();
+  Intrinsics k = Intrinsics::guess(frames[0].cols, frames[0].rows);
+  auto node_of = [&](const cv::Mat& img, uint8_t tag, const char* product) {
+    Node n;
+    n.id.bytes.fill(tag);
+    Features f = extract(img, FeatureParams{});
+    n.descriptors = to_descriptors(f);
+    n.keypoints = f.keypoints;
+    n.product = product;
+    set_node_intrinsics(n, k);
+    return n;
+  };
+  auto m = make_localiser_matcher(vocab);
+  MatcherStats st;
+  std::vector<Node> a{node_of(frames[10], 1, "BROAD/04")}, far{node_of(frames[12], 2, "ORI/04")},
+      near{node_of(frames[12], 3, "BROAD/05")};
+  auto none = m->match(a, far, &st);
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->empty());
+  EXPECT_EQ(st.candidates, 0u);
+  auto one = m->match(a, near, &st);
+  ASSERT_TRUE(one.ok());
+  EXPECT_EQ(one->size(), 1u);
+}
+
 }  // namespace
 }  // namespace xmap::vision
 

@@ -551,6 +551,31 @@ Localisation Localiser::localise(const View& view, std::span<const Uuid> prior,
 
 namespace {
 
+// "NAME/NN" with NN one or more digits: (NAME, NN).
+std::optional<std::pair<std::string_view, long>> street_block(const std::optional<std::string>& label) {
+  if (!label) return std::nullopt;
+  std::string_view s = *label;
+  size_t slash = s.rfind('/');
+  if (slash == std::string_view::npos || slash == 0 || slash + 1 == s.size() || s.size() - slash > 10) return std::nullopt;
+  long n = 0;
+  for (char c : s.substr(slash + 1)) {
+    if (c < '0' || c > '9') return std::nullopt;
+    n = n * 10 + (c - '0');
+  }
+  return std::make_pair(s.substr(0, slash), n);
+}
+
+}  // namespace
+
+bool within_products(const std::optional<std::string>& a, const std::optional<std::string>& b, int hops) {
+  if (hops < 0) return true;
+  auto x = street_block(a), y = street_block(b);
+  if (!x || !y) return true;
+  return x->first == y->first && std::abs(x->second - y->second) <= hops;
+}
+
+namespace {
+
 class LocaliserMatcher final : public Matcher {
  public:
   LocaliserMatcher(std::shared_ptr<const Vocabulary> vocab, LocaliserParams p, DescriptorMatcherParams fb)
@@ -574,7 +599,8 @@ class LocaliserMatcher final : public Matcher {
     };
     std::vector<Cand> cands;
     for (size_t i = 0; i < a.size(); ++i)
-      for (const auto& h : db.query(va[i].bow, 0, p_.min_bow_score)) cands.push_back({i, h.entry, h.score});
+      for (const auto& h : db.query(va[i].bow, 0, p_.min_bow_score))
+        if (within_products(a[i].product, b[h.entry].product, p_.product_hops)) cands.push_back({i, h.entry, h.score});
     auto t1 = Clock::now();
     std::vector<std::optional<MatchPair>> verdicts(cands.size());
     parallel(cands.size(), [&](size_t k) {

@@ -71,7 +71,17 @@ struct LocaliserParams {
   float max_offset = 8.0f;          // metres
   // A homography replaces the essential matrix when it explains this share of its inliers.
   float planar_ratio = 0.8f;
+  // Γ_M verifies a pair only within the nodes' product neighbourhood (Section VIII-E: the value
+  // of data bounds "the local graph neighbourhood that the localiser matches foreign content
+  // within"): when both carry street-block labels "NAME/NN" (the catalogue's), the same NAME
+  // and blocks at most this many apart. Pairs with any other label, or none, are verified. A
+  // pair's verdict still depends on the two nodes alone. Negative: no bound.
+  int product_hops = 1;
 };
+
+// Whether two products are within `hops` street blocks of each other ("NAME/NN" labels), or
+// either is not such a label (so that nothing is ruled out that the labels do not place).
+bool within_products(const std::optional<std::string>& a, const std::optional<std::string>& b, int hops);
 
 // What localisation needs of an image: its features, its camera, and where depth or stereo
 // gave one, the 3D point of a keypoint in the camera's frame (NaN where none).
@@ -174,6 +184,8 @@ class Localiser {
 // threshold, never a top-k, so a pair's verdict depends on the two nodes alone), verification
 // with the smaller id as the query. Nodes without a camera (written as JSON by hand) are
 // verified as the descriptor matcher does (rigid 3D over landmarks, or 2D similarity).
+//
+// Pairs outside the product neighbourhood (LocaliserParams::product_hops) are not candidates.
 std::unique_ptr<Matcher> make_localiser_matcher(std::shared_ptr<const Vocabulary> vocab, LocaliserParams params = {},
                                                 DescriptorMatcherParams fallback = {});
 
