@@ -198,6 +198,8 @@ Result<json> map_foray(const std::string& repo_dir, const json& round, const std
             {"map_nodes", live_nodes(repo, after.tree)},
             {"dropouts", dropouts},
             {"head", new_head.hex()},
+            // Where the robot is when it trades: the product of its last frame (CURRENT).
+            {"product", log.frames.empty() ? std::string() : log.frames.back().product},
             {"cpu_seconds", process_cpu_seconds() - c0},
             {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count()}};
   return j;
@@ -267,7 +269,7 @@ void stop_serving(Serving& s) {
 // The trading state: xmap trade against the peers, as a user would run it.
 // `tag` names its output file; it runs at `offset` seconds into round k of the fleet's clock.
 Result<json> trade(const json& plan, const std::vector<std::string>& peers, size_t k, const std::string& log_dir,
-                   const char* tag, int64_t offset) {
+                   const char* tag, int64_t offset, const std::string& product = "") {
   const json& t = plan.at("trade");
   const std::string name = plan.at("robot").get<std::string>();
   std::vector<std::string> argv = {(executable_dir() / "xmap").string(), "-C", plan.at("repo").get<std::string>(),
@@ -288,6 +290,7 @@ Result<json> trade(const json& plan, const std::vector<std::string>& peers, size
   if (!t.at("shopping").get<std::string>().empty()) {
     opt("--shopping", t.at("shopping").get<std::string>());
     opt("--window", std::to_string(t.at("window").get<unsigned>()));
+    if (!product.empty()) opt("--product", product);
   }
   argv.push_back("--json");
   std::string out = (fs::path(log_dir) / fmt::format("{}.{}-{}.json", name, tag, k)).string();
@@ -397,6 +400,7 @@ int run_robot(Context& ctx, const FleetArgs& a) {
     served_before = now;
     return d;
   };
+  std::string product;  // where the robot stopped mapping this round
   for (size_t k = 0; k < rounds; ++k) {
     const json& round = plan.at("rounds")[k];
     Status s = step(fleet::State::mapping, k, [&]() -> Result<json> {
@@ -405,6 +409,7 @@ int run_robot(Context& ctx, const FleetArgs& a) {
       json served = served_delta();
       XMAP_ASSIGN(json r, map_foray(repo_dir, round, a.name, plan.at("seed").get<uint64_t>() * 1000003 + k));
       r["served_before"] = served;
+      product = r.value("product", "");
       return r;
     });
     if (s.ok())
@@ -421,7 +426,7 @@ int run_robot(Context& ctx, const FleetArgs& a) {
         if (!trades) return json::object();
         // CENTRAL pulls what every robot pushed (a fast-forward: the server's branch descends
         // from this robot's push).
-        XMAP_ASSIGN(json r, central.empty() ? trade(plan, peers, k, log_dir, "trade", 1800)
+        XMAP_ASSIGN(json r, central.empty() ? trade(plan, peers, k, log_dir, "trade", 1800, product)
                                             : trade(plan, {central}, k, log_dir, "pull", 1800));
         XMAP_ASSIGN(Repository fresh, Repository::open(repo_dir));
         XMAP_ASSIGN(Oid head, fresh.head());
@@ -567,8 +572,9 @@ struct TradeSums {
   uint64_t market_sent = 0, market_received = 0;  // the market protocol's part (HTTP)
   uint64_t git_received = 0, objects = 0;         // git's: the wire bytes, the objects
   uint64_t git_pack = 0;                          // git's packs as stored (repeatable)
-  std::map<std::string, double> cpu;
+  std::map<std::string, double> cpu, seconds;
   size_t purchases = 0, nodes = 0, matched = 0, superseded = 0;
+  size_t lhs = 0, rhs = 0, candidates = 0;  // Γ_M's node sets (ours, theirs) and pairs verified
   std::string partners;
 };
 
@@ -587,6 +593,7 @@ void add_trade(TradeSums& s, const json& trading) {
         s.market_received += get_or<uint64_t>(c, "bytes_received", 0);
       }
       s.cpu[name] += get_or<double>(c, "cpu_seconds", 0);
+      s.seconds[name] += get_or<double>(c, "seconds", 0);
     }
   if (t.contains("purchases"))
     for (const json& p : t["purchases"]) {
@@ -594,6 +601,9 @@ void add_trade(TradeSums& s, const json& trading) {
       s.nodes += get_or<size_t>(p, "nodes", 0);
       s.objects += get_or<size_t>(p, "objects", 0);
       s.matched += get_or<size_t>(p, "matched", 0);
+      s.lhs += get_or<size_t>(p, "compared_ours", 0);
+      s.rhs += get_or<size_t>(p, "compared_theirs", 0);
+      s.candidates += get_or<size_t>(p, "candidates", 0);
       s.superseded += get_or<size_t>(p, "superseded", 0);
     }
   if (t.contains("partners"))
@@ -619,12 +629,13 @@ struct Output {
 
 void write_headers(Output& o) {
   o.drives << "trial,arm,round,robot,street,log,condition,frames,localised,added,metres,dropouts,dropout_metres,"
-              "longest_dropout,map_after_mapping,partners,purchases,nodes_bought,matched,superseded,market_bytes_sent,"
+              "longest_dropout,map_after_mapping,partners,purchases,nodes_bought,matched,superseded,lhs_nodes,rhs_nodes,"
+              "candidates,market_bytes_sent,"
               "market_bytes_received,git_pack_bytes,git_objects,map_nodes,head\n";
   o.wire << "trial,arm,round,robot,bytes_sent,bytes_received,git_wire_bytes_received,served_bytes_sent,served_bytes_received\n";
   o.dropouts << "trial,arm,round,robot,street,metres\n";
   o.timings << "trial,arm,round,robot,mapping_cpu,mapping_seconds,trade_cpu,trade_seconds,sampling_cpu,tendering_cpu,"
-               "advising_cpu,downloading_cpu,merging_cpu,purchasing_cpu,pushing_cpu,serving_cpu\n";
+               "advising_cpu,downloading_cpu,merging_cpu,purchasing_cpu,pushing_cpu,serving_cpu,downloading_seconds\n";
 }
 
 void write_row(Output& o, const Row& r) {
@@ -645,19 +656,21 @@ void write_row(Output& o, const Row& r) {
   o.wire << fmt::format("{},{},{},{},{},{},{},{},{}\n", r.trial, csv_field(r.arm), r.round, r.robot, t.sent,
                         t.received, t.git_received, get_or<uint64_t>(r.served, "bytes_sent", 0),
                         get_or<uint64_t>(r.served, "bytes_received", 0));
-  o.drives << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", r.trial,
+  o.drives << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                          r.trial,
                           csv_field(r.arm), r.round, r.robot, r.street, r.log, r.condition,
                           get_or<size_t>(m, "frames", 0), get_or<size_t>(m, "localised", 0),
                           get_or<size_t>(m, "added", 0), num(get_or<double>(m, "metres", 0)), count, num(total),
                           num(longest), get_or<size_t>(m, "map_nodes", 0), csv_field(t.partners), t.purchases, t.nodes,
-                          t.matched, t.superseded, t.market_sent, t.market_received, t.git_pack,
+                          t.matched, t.superseded, t.lhs, t.rhs, t.candidates, t.market_sent, t.market_received, t.git_pack,
                           t.objects, map_nodes, head);
   auto cpu = [&](const char* s) { return num(t.cpu.count(s) ? t.cpu[s] : 0); };
   auto both = [&](const char* key) { return get_or<double>(r.trading, key, 0) + get_or<double>(r.pushing, key, 0); };
-  o.timings << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", r.trial, csv_field(r.arm), r.round,
+  o.timings << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", r.trial, csv_field(r.arm), r.round,
                            r.robot, num(get_or<double>(m, "cpu_seconds", 0)), num(get_or<double>(m, "seconds", 0)),
                            num(both("cpu_seconds")), num(both("seconds")), cpu("sampling"), cpu("tendering"),
-                           cpu("advising"), cpu("downloading"), cpu("merging"), cpu("purchasing"), cpu("pushing"), num(get_or<double>(r.served, "cpu_seconds", 0)));
+                           cpu("advising"), cpu("downloading"), cpu("merging"), cpu("purchasing"), cpu("pushing"), num(get_or<double>(r.served, "cpu_seconds", 0)),
+                           num(t.seconds.count("downloading") ? t.seconds["downloading"] : 0));
 }
 
 struct Coordinator {

@@ -360,7 +360,9 @@ int run_trade(Context& ctx, const TradeArgs& a) {
     for (const Purchase& p : purchases)
       j["purchases"].push_back({{"seller", p.seller}, {"product", p.product}, {"commit", p.commit.hex()},
                                 {"nodes", p.nodes.size()}, {"value", p.price.value}, {"bytes", p.bytes},
-                                {"pack_bytes", p.pack_bytes}, {"objects", p.objects}, {"matched", p.merge.matched},
+                                {"pack_bytes", p.pack_bytes}, {"objects", p.objects}, {"compared_ours", p.merge.compared_ours},
+                                {"compared_theirs", p.merge.compared_theirs}, {"candidates", p.merge.candidates},
+                                {"matched", p.merge.matched},
                                 {"superseded", p.merge.superseded}});
     j["refused"] = nlohmann::json::array();
     for (const auto& [seller, why] : refused) j["refused"].push_back({{"seller", seller}, {"error", why}});

@@ -20,6 +20,7 @@ set(XMAP_SHELL_TESTS
   t2500-vision
   t2600-market
   t2700-fleet
+  t2750-case-studies
   t2800-central-load
 )
 foreach(t ${XMAP_SHELL_TESTS})

@@ -32,7 +32,8 @@ test_expect_success 'a small fleet runs every arm and writes its results' '
 test_expect_success 'trading robots bought from each other over git and the market protocol' '
 	awk -F, "\$2 == \"all\" && \$17 > 0 { n++ } END { exit !(n >= 3) }" one/drives.csv &&
 	awk -F, "\$2 == \"ebn\" && \$17 != 0 { exit 1 }" one/drives.csv &&
-	awk -F, "\$2 == \"all\" && \$17 > 0 && (\$23 == 0 || \$24 == 0) { exit 1 }" one/drives.csv &&
+	awk -F, "\$2 == \"all\" && \$17 > 0 && (\$26 == 0 || \$27 == 0) { exit 1 }" one/drives.csv &&
+	awk -F, "\$2 == \"all\" && \$21 > 0 && \$22 > 0 && \$23 > 0 { n++ } END { exit !n }" one/drives.csv &&
 	awk -F, "NR > 1 && \$2 == \"all\" && \$5 > 0 { n++ } END { exit !(n >= 3) }" one/wire.csv &&
 	git -C one/runs/trial-0/all/robot1.xmap log --format=%s | grep "^Merge\|^Foray" &&
 	git -C one/runs/trial-0/all/robot1.xmap fsck --strict &&

@@ -259,6 +259,8 @@ Result<MergeOutcome> merge_states(Repository& repo, WriteBatch& batch, const Oid
         out.matches.push_back({v[p.a].id, u[p.b].id, p.score, p.inliers});
       }
       out.stats.compared = v.size() + u.size();
+      out.stats.compared_ours = v.size();
+      out.stats.compared_theirs = u.size();
       out.stats.candidates = ms.candidates;
       out.stats.matched = pairs.size();
       out.stats.match_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -18,6 +18,7 @@ struct MergeStats {
   size_t inserted = 0;    // nodes of theirs new to ours
   size_t deleted = 0;     // nodes of ours that theirs deleted
   size_t compared = 0;    // nodes of each side the localiser compared (V and U)
+  size_t compared_ours = 0, compared_theirs = 0;  // of those, V (left-hand side) and U (right)
   size_t candidates = 0;  // pairs appearance proposed
   size_t matched = 0;     // pairs geometry accepted
   size_t superseded = 0;  // nodes that left the live map for a better match
