@@ -136,7 +136,8 @@ std::string date_env(int64_t t) { return fmt::format("@{} +0000", t); }
 
 // Runs git with `args`, output appended to `log`; Code::io quoting the log when it fails.
 Status git(const std::vector<std::string>& args, const std::string& log) {
-  std::vector<std::string> argv = {"/usr/bin/git"};
+  XMAP_ASSIGN(std::string program, find_program("git"));
+  std::vector<std::string> argv = {program};
   argv.insert(argv.end(), args.begin(), args.end());
   XMAP_ASSIGN(Finished f, run(argv, "", {}, log));
   if (f.code != 0) return Error(Code::io, "'git {}' exited {}:{}", fmt::join(args, " "), f.code, tail_of(log));
@@ -673,6 +674,55 @@ void write_row(Output& o, const Row& r) {
                            num(t.seconds.count("downloading") ? t.seconds["downloading"] : 0));
 }
 
+// Robots on hosts of their own: one network namespace each, joined to the coordinator by a
+// veth pair on one bridge (10.213.0.1/16; robot i at 10.213.0.(i+2)). Needs root. Torn down
+// when destroyed, so a failed run leaves no namespace behind.
+struct Hosts {
+  std::string ip_program, bridge, log;
+  std::vector<std::string> namespaces;
+  std::map<std::string, std::string> address, netns;  // robot -> its IPv4 address, its namespace
+  static constexpr const char* kBridgeAddress = "10.213.0.1";
+
+  Status ip(const std::vector<std::string>& args) const {
+    std::vector<std::string> argv = {ip_program};
+    argv.insert(argv.end(), args.begin(), args.end());
+    XMAP_ASSIGN(Finished f, run(argv, "", {}, log));
+    if (f.code != 0) return Error(Code::io, "'ip {}' exited {}:{}", fmt::join(args, " "), f.code, tail_of(log));
+    return Status::Ok();
+  }
+  Status make(const std::vector<std::string>& robots, const fs::path& log_file) {
+    if (::geteuid() != 0) return Error(Code::invalid, "netns: true needs root (ip netns, veth pairs, a bridge)");
+    if (robots.size() > 250) return Error(Code::invalid, "netns: true takes at most 250 robots");
+    XMAP_ASSIGN(ip_program, find_program("ip"));
+    log = log_file.string();
+    const std::string tag = std::to_string(::getpid() % 100000);
+    bridge = "xmb" + tag;
+    XMAP_TRY(ip({"link", "add", bridge, "type", "bridge"}));
+    XMAP_TRY(ip({"addr", "add", std::string(kBridgeAddress) + "/16", "dev", bridge}));
+    XMAP_TRY(ip({"link", "set", bridge, "up"}));
+    for (size_t i = 0; i < robots.size(); ++i) {
+      const std::string ns = fmt::format("xmap-{}-{}", tag, i), host_end = fmt::format("xh{}-{}", tag, i),
+                        robot_end = fmt::format("xr{}-{}", tag, i), addr = fmt::format("10.213.0.{}", i + 2);
+      XMAP_TRY(ip({"netns", "add", ns}));
+      namespaces.push_back(ns);
+      XMAP_TRY(ip({"link", "add", host_end, "type", "veth", "peer", "name", robot_end}));
+      XMAP_TRY(ip({"link", "set", robot_end, "netns", ns}));
+      XMAP_TRY(ip({"link", "set", host_end, "master", bridge}));
+      XMAP_TRY(ip({"link", "set", host_end, "up"}));
+      XMAP_TRY(ip({"-n", ns, "addr", "add", addr + "/16", "dev", robot_end}));
+      XMAP_TRY(ip({"-n", ns, "link", "set", robot_end, "up"}));
+      XMAP_TRY(ip({"-n", ns, "link", "set", "lo", "up"}));
+      address[robots[i]] = addr;
+      netns[robots[i]] = ns;
+    }
+    return Status::Ok();
+  }
+  ~Hosts() {
+    for (const std::string& ns : namespaces) (void)ip({"netns", "del", ns});  // its veth end goes too
+    if (!bridge.empty()) (void)ip({"link", "del", bridge});
+  }
+};
+
 struct Coordinator {
   Coordinator(Context& c, fleet::Config cf, fleet::Plan p) : ctx(c), config(std::move(cf)), plan(std::move(p)) {}
   Context& ctx;
@@ -681,6 +731,7 @@ struct Coordinator {
   fs::path out, cache_dir;
   unsigned jobs = 1;
   std::string board_host = "127.0.0.1";
+  std::unique_ptr<Hosts> hosts;  // netns: true
   std::unique_ptr<net::Server> server;
   std::shared_ptr<Runs> runs = std::make_shared<Runs>();
   std::string central_csv;  // CENTRAL's server, one line per run
@@ -732,10 +783,15 @@ Status start_central(Central& s, const fs::path& dir, const fleet::Config& c, un
   XMAP_ASSIGN(Finished h, run({(executable_dir() / "xmap").string(), "-C", repo.string(), "hooks", "install"}, "", {}, log));
   if (h.code != 0) return Error(Code::io, "xmap hooks install exited {}:{}", h.code, tail_of(log));
   XMAP_ASSIGN(uint16_t port, free_port(host));
-  XMAP_ASSIGN(s.daemon, spawn({"/usr/bin/git", "daemon", "--reuseaddr", "--export-all", "--enable=receive-pack",
+  // git-daemon itself, not the `git daemon` wrapper, which would outlive a SIGTERM (and whose
+  // CPU would not be the server's); it runs upload-pack and receive-pack from PATH.
+  XMAP_ASSIGN(std::string exec_path, git_exec_path());
+  const char* path = std::getenv("PATH");
+  XMAP_ASSIGN(s.daemon, spawn({exec_path + "/git-daemon", "--reuseaddr", "--export-all", "--enable=receive-pack",
                                "--informative-errors", "--listen=" + host, "--port=" + std::to_string(port),
                                "--base-path=" + dir.string(), dir.string()},
-                              "", {}, (dir / "central.daemon.log").string()));
+                              "", {"PATH=" + exec_path + ":" + (path ? path : "/usr/bin:/bin")},
+                              (dir / "central.daemon.log").string()));
   for (int i = 0; i < 400 && !accepts(host, port); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(25));
   if (!accepts(host, port)) return Error(Code::io, "git daemon for CENTRAL did not listen:{}", tail_of((dir / "central.daemon.log").string()));
   XMAP_ASSIGN(s.proxy, net::TcpProxy::start(port, std::chrono::milliseconds(latency_ms), host));
@@ -791,7 +847,7 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
               {"repo", repo.string()},
               {"shop", shop.string()},
               {"logs", fs::absolute(dir).string()},
-              {"listen", "127.0.0.1"},
+              {"listen", co.hosts ? co.hosts->address.at(name) : std::string("127.0.0.1")},
               {"latency_ms", c.latency_ms},
               {"seed", (Rng(c.seed).fork(trial).fork(seed_from(name)).next() >> 24)},
               {"rounds", rounds},
@@ -814,6 +870,8 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
   for (const std::string& name : c.robots) {
     std::vector<std::string> argv = {(executable_dir() / "xmap-vision").string(), "fleet", "robot", "--board", board,
                                      "--name", name};
+    if (co.hosts)  // ip netns exec execs the robot: its pid is the robot's
+      argv.insert(argv.begin(), {co.hosts->ip_program, "netns", "exec", co.hosts->netns.at(name)});
     auto pid = spawn(argv, "", {}, (dir / (name + ".log")).string());
     if (!pid.ok()) {
       failure = pid.status();
@@ -1024,9 +1082,8 @@ int run_fleet(Context& ctx, const FleetArgs& a) {
     if (*a.latency > 10000) return report(ctx, Error(Code::invalid, "--latency is at most 10000 ms"));
     config.latency_ms = *a.latency;
   }
-  if (config.netns)
-    return report(ctx, Error(Code::invalid, "{}: netns: true is not supported by this build of xmap fleet run "
-                                            "(xmap-fleet(1), LIMITS)", a.file));
+  if (config.netns && ::geteuid() != 0)
+    return report(ctx, Error(Code::invalid, "{}: netns: true needs root (ip netns, veth pairs, a bridge)", a.file));
   std::error_code ec;
   if (a.out.empty()) return report(ctx, Error(Code::invalid, "--out DIR is required"));
   if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec) && !a.force)
@@ -1088,6 +1145,11 @@ int run_fleet(Context& ctx, const FleetArgs& a) {
     *ctx.err << fmt::format("fleet: {} logs ({} made now, in {:.1f} s) under {}\n", plan.logs.size(), made,
                             std::chrono::duration<double>(std::chrono::steady_clock::now() - c0).count(),
                             co.cache_dir.string());
+  }
+  if (config.netns) {
+    co.hosts = std::make_unique<Hosts>();
+    if (Status s = co.hosts->make(config.robots, co.out / "runs" / "netns.log"); !s.ok()) return report(ctx, s);
+    co.board_host = Hosts::kBridgeAddress;
   }
   net::Limits limits;
   limits.threads = std::max<size_t>(8, config.robots.size() + 2);

@@ -36,19 +36,6 @@ struct ServeArgs {
   std::string git_url;     // the git URL told to peers (a proxy's), default git daemon's
 };
 
-// `git --exec-path`: where git keeps its programs.
-Result<std::string> git_exec_path() {
-  FILE* p = ::popen("git --exec-path 2>/dev/null", "r");
-  if (!p) return Error(Code::io, "unable to run git: {}", std::strerror(errno));
-  char buf[4096];
-  std::string out;
-  while (size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
-  int rc = ::pclose(p);
-  while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
-  if (rc != 0 || out.empty()) return Error(Code::io, "git --exec-path failed: is git installed?");
-  return out;
-}
-
 // git daemon, read-only, exporting just this repository.
 class GitDaemon {
  public:

@@ -11,6 +11,8 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <set>
@@ -130,6 +132,34 @@ bool accepts(const std::string& host, uint16_t port) {
   bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
   ::close(fd);
   return ok;
+}
+
+// `git --exec-path`: where git keeps its programs.
+Result<std::string> git_exec_path() {
+  FILE* p = ::popen("git --exec-path 2>/dev/null", "r");
+  if (!p) return Error(Code::io, "unable to run git: {}", std::strerror(errno));
+  char buf[4096];
+  std::string out;
+  while (size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+  int rc = ::pclose(p);
+  while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
+  if (rc != 0 || out.empty()) return Error(Code::io, "git --exec-path failed: is git installed?");
+  return out;
+}
+
+Result<std::string> find_program(const std::string& name) {
+  const char* env = std::getenv("PATH");
+  std::string path = std::string(env ? env : "/usr/bin:/bin") + ":/usr/sbin:/sbin";
+  for (size_t at = 0; at <= path.size();) {
+    size_t colon = path.find(':', at);
+    if (colon == std::string::npos) colon = path.size();
+    std::string dir = path.substr(at, colon - at);
+    at = colon + 1;
+    if (dir.empty()) continue;
+    std::string candidate = dir + "/" + name;
+    if (::access(candidate.c_str(), X_OK) == 0) return candidate;
+  }
+  return Error(Code::not_found, "'{}' is not installed (not on PATH, nor in /usr/sbin or /sbin)", name);
 }
 
 }  // namespace xmap::cli

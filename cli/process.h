@@ -39,6 +39,12 @@ Result<Finished> run(const std::vector<std::string>& argv, const std::string& cw
 // quote a child's log); empty when there is no such file.
 std::string tail_of(const std::string& path, size_t lines = 5);
 
+// `git --exec-path`: where git keeps its programs (git-daemon, git-upload-pack, ...).
+Result<std::string> git_exec_path();
+// The program `name` on PATH, then in /usr/sbin and /sbin (where ip lives); Code::not_found
+// naming it when there is none.
+Result<std::string> find_program(const std::string& name);
+
 // A free TCP port on `host` (the kernel's choice), for servers that cannot report theirs (git
 // daemon). Code::invalid when `host` is not an IPv4 address, Code::io when it cannot be bound.
 Result<uint16_t> free_port(const std::string& host);

@@ -7,15 +7,8 @@
 #
 # --reduced is the README's main job (about two minutes); without it the full study (M = 5).
 # XMAP names the xmap executable (default: xmap on PATH).
-set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-xmap=${XMAP:-xmap}
-fleet=$here/fleets/sharing-expertise.yaml
-if [ "${1:-}" = --reduced ]; then
-	fleet=$here/fleets/sharing-expertise-reduced.yaml
-	shift
-fi
-out=${1:-case-study-1}
+. "$(dirname "$0")/case-study-lib.sh"
+case_study sharing-expertise case-study-1 -- "$@"
 "$xmap" fleet run "$fleet" --out "$out" --force
 echo
 echo "Case study 1: sharing expertise ($(basename "$fleet"))"

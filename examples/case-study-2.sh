@@ -9,21 +9,9 @@
 # --reduced: teams of 2 to 4, two rounds of 20 frames, one trial (a few minutes); without it
 # teams of 2 to 5, M = 5. --to N runs teams up to N robots (12 for the issue's scaling target).
 # XMAP names the xmap executable (default: xmap on PATH).
-set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-xmap=${XMAP:-xmap}
-fleet=$here/fleets/scaling.yaml
-largest=5
-while [ $# -gt 0 ]; do
-	case $1 in
-	--reduced) fleet=$here/fleets/scaling-reduced.yaml largest=4 ;;
-	--to) largest=$2; shift ;;
-	-*) echo "usage: $0 [--reduced] [--to N] [OUT]" >&2; exit 129 ;;
-	*) break ;;
-	esac
-	shift
-done
-out=${1:-case-study-2}
+. "$(dirname "$0")/case-study-lib.sh"
+case_study scaling case-study-2 --to -- "$@"
+largest=${to:-$([ $reduced = 1 ] && echo 4 || echo 5)}
 mkdir -p "$out"
 for n in $(seq 2 "$largest"); do
 	sed "s/^robots: .*/robots: $n/; s/^name: \(.*\)/name: \1-$n/" "$fleet" >"$out/team-$n.yaml"

@@ -8,15 +8,8 @@
 #
 # --reduced: three rounds of 40 frames, one trial (a few minutes); without it the whole street,
 # six rounds, M = 5. XMAP names the xmap executable (default: xmap on PATH).
-set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-xmap=${XMAP:-xmap}
-fleet=$here/fleets/resources.yaml
-if [ "${1:-}" = --reduced ]; then
-	fleet=$here/fleets/resources-reduced.yaml
-	shift
-fi
-out=${1:-case-study-3}
+. "$(dirname "$0")/case-study-lib.sh"
+case_study resources case-study-3 -- "$@"
 "$xmap" fleet run "$fleet" --out "$out" --force
 echo
 echo "Case study 3: resource limits on BLACKHALL ($(basename "$fleet"))"

@@ -8,15 +8,8 @@
 #
 # --reduced: five rounds of 40 frames, one trial (a few minutes); without it the whole street,
 # six rounds, M = 5. XMAP names the xmap executable (default: xmap on PATH).
-set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-xmap=${XMAP:-xmap}
-fleet=$here/fleets/trust.yaml
-if [ "${1:-}" = --reduced ]; then
-	fleet=$here/fleets/trust-reduced.yaml
-	shift
-fi
-out=${1:-case-study-4}
+. "$(dirname "$0")/case-study-lib.sh"
+case_study trust case-study-4 -- "$@"
 "$xmap" fleet run "$fleet" --out "$out" --force
 change_round=$(sed -n 's/^change: {.*round: \([0-9]*\).*/\1/p' "$fleet")
 change_robot=$(sed -n 's/^change: {robot: \([^,]*\),.*/\1/p' "$fleet")

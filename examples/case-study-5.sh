@@ -8,15 +8,8 @@
 #
 # --reduced: three rounds of 40 frames, one trial (a few minutes); without it the whole street,
 # five rounds, M = 5. XMAP names the xmap executable (default: xmap on PATH).
-set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-xmap=${XMAP:-xmap}
-fleet=$here/fleets/valuing.yaml
-if [ "${1:-}" = --reduced ]; then
-	fleet=$here/fleets/valuing-reduced.yaml
-	shift
-fi
-out=${1:-case-study-5}
+. "$(dirname "$0")/case-study-lib.sh"
+case_study valuing case-study-5 -- "$@"
 mkdir -p "$out"
 for gamma in inliers appearance memory; do
 	sed -e "s/^choice: .*/choice: $gamma/" -e "s/^name: \(.*\)/name: \1-$gamma/" "$fleet" >"$out/$gamma.yaml"

@@ -8,15 +8,8 @@
 #
 # --reduced: three rounds of 50 frames, one trial (a few minutes); without it the whole street,
 # six rounds, M = 5. XMAP names the xmap executable (default: xmap on PATH).
-set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-xmap=${XMAP:-xmap}
-fleet=$here/fleets/shopping.yaml
-if [ "${1:-}" = --reduced ]; then
-	fleet=$here/fleets/shopping-reduced.yaml
-	shift
-fi
-out=${1:-case-study-6}
+. "$(dirname "$0")/case-study-lib.sh"
+case_study shopping case-study-6 -- "$@"
 mkdir -p "$out"
 for list in current window recommend; do
 	arms=$(sed -n 's/^arms: \[\(.*\)\]/\1/p' "$fleet")

@@ -221,14 +221,7 @@ test_expect_success 'a peer whose map has another vocabulary is refused by name'
 
 test_expect_success 'CENTRAL: robots trade through one bare repository behind git daemon' '
 	xmap init central.xmap >/dev/null &&
-	port=$(python3 -c "import socket; s=socket.socket(); s.bind((\"127.0.0.1\", 0)); print(s.getsockname()[1])") &&
-	git daemon --reuseaddr --base-path="$TRASH" --export-all --enable=receive-pack \
-		--listen=127.0.0.1 --port=$port --pid-file="$TRASH/central.pid" --detach &&
-	for i in $(seq 25); do
-		git ls-remote "git://127.0.0.1:$port/central.xmap" >/dev/null 2>&1 && break
-		sleep 0.2
-	done &&
-	url=git://127.0.0.1:$port/central.xmap &&
+	url=$(start_git_daemon "$TRASH/central.pid" central.xmap)/central.xmap &&
 	xmap -C robot2.xmap trade --strategy central "$url" --json >c2.json &&
 	xmap -C robot3.xmap trade --strategy central "$url" --json >c3.json &&
 	xmap -C robot2.xmap trade --strategy central "$url" --json >c2b.json &&

@@ -10,14 +10,7 @@ rounds=3
 test_expect_success 'setup: a central repository with the hook behind git daemon, twelve clones' '
 	xmap init central.xmap >/dev/null &&
 	xmap -C central.xmap hooks install >/dev/null &&
-	port=$(python3 -c "import socket; s=socket.socket(); s.bind((\"127.0.0.1\", 0)); print(s.getsockname()[1])") &&
-	git daemon --reuseaddr --base-path="$TRASH" --export-all --enable=receive-pack \
-		--listen=127.0.0.1 --port=$port --pid-file="$TRASH/daemon.pid" --detach &&
-	for i in $(seq 50); do
-		git ls-remote "git://127.0.0.1:$port/central.xmap" >/dev/null 2>&1 && break
-		sleep 0.1
-	done &&
-	echo "git://127.0.0.1:$port/central.xmap" >url &&
+	echo "$(start_git_daemon "$TRASH/daemon.pid" central.xmap)/central.xmap" >url &&
 	for r in $(seq $robots); do
 		xmap clone -q "$(cat url)" r$r.xmap &&
 		git -C r$r.xmap config xmap.agent robot$r || return 1

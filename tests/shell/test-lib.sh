@@ -344,6 +344,20 @@ make_nodes() {
 	done
 }
 
+# start_git_daemon PIDFILE REPO: git daemon over $TRASH on a free port of 127.0.0.1, pushes
+# enabled, detached (its pid in PIDFILE); waits until REPO (a directory under $TRASH) answers
+# and prints the daemon's base URL, git://127.0.0.1:PORT.
+start_git_daemon() {
+	sgd_port=$(python3 -c "import socket; s=socket.socket(); s.bind((\"127.0.0.1\", 0)); print(s.getsockname()[1])") &&
+	git daemon --reuseaddr --base-path="$TRASH" --export-all --enable=receive-pack \
+		--listen=127.0.0.1 --port=$sgd_port --pid-file="$1" --detach &&
+	for sgd_i in $(seq 50); do
+		git ls-remote "git://127.0.0.1:$sgd_port/$2" >/dev/null 2>&1 && break
+		sleep 0.1
+	done &&
+	echo "git://127.0.0.1:$sgd_port"
+}
+
 # --- repository helpers ---------------------------------------------------------------------
 
 # objects_list REPO: every file under REPO/objects, sorted (to show that nothing was written).
