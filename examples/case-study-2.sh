@@ -24,21 +24,22 @@ import csv, os, subprocess, sys
 out, largest = sys.argv[1], int(sys.argv[2])
 sizes = list(range(2, largest + 1))
 # Per arm and team size: mean per robot and round of serving CPU and of bytes served.
-cpu, sent, bought = {}, {}, {}
+cpu, sent, bought, trade = {}, {}, {}, {}
 for n in sizes:
     d = os.path.join(out, f"team-{n}")
     for r in csv.DictReader(open(os.path.join(d, "timings.csv"))):
         cpu.setdefault(r["arm"], {}).setdefault(n, []).append(float(r["serving_cpu"]))
+        trade.setdefault(r["arm"], {}).setdefault(n, []).append(float(r["trade_cpu"]))
     for r in csv.DictReader(open(os.path.join(d, "wire.csv"))):
         sent.setdefault(r["arm"], {}).setdefault(n, []).append(float(r["served_bytes_sent"]))
     for r in csv.DictReader(open(os.path.join(d, "drives.csv"))):
         bought.setdefault(r["arm"], {}).setdefault(n, []).append(float(r["purchases"]))
 mean = lambda xs: sum(xs) / len(xs) if xs else 0.0
 arms = sorted(cpu)
-print(f"{'arm':24s} {'team':>4s} {'serving CPU s':>14s} {'bytes sent':>12s} {'purchases':>10s}   (per robot and round)")
+print(f"{'arm':24s} {'team':>4s} {'serving CPU s':>14s} {'bytes sent':>12s} {'purchases':>10s} {'trading CPU s':>14s}   (per robot and round)")
 for a in arms:
     for n in sizes:
-        print(f"{a:24s} {n:4d} {mean(cpu[a][n]):14.4f} {mean(sent[a][n]):12.0f} {mean(bought[a][n]):10.2f}")
+        print(f"{a:24s} {n:4d} {mean(cpu[a][n]):14.4f} {mean(sent[a][n]):12.0f} {mean(bought[a][n]):10.2f} {mean(trade[a][n]):14.4f}")
 data = os.path.join(out, "scaling.dat")
 with open(data, "w") as f:
     for a in arms:
@@ -73,6 +74,8 @@ for a in arms:
     rows.append((f"{a}: bytes a robot sends do not grow (< 1.5x)", g < 1.5, f"{g:.2f}x from {small} to {big} robots"))
     g = growth(cpu, a)
     rows.append((f"{a}: serving CPU grows no faster than the team", g <= team, f"{g:.2f}x against the team's {team:.1f}x"))
+    g = growth(trade, a)
+    rows.append((f"{a}: trading CPU grows no faster than the team", g <= team, f"{g:.2f}x against the team's {team:.1f}x"))
 for claim, ok, numbers in rows:
     print(f"{claim:64s} {'yes' if ok else 'no':9s} {numbers}")
 PY

@@ -46,7 +46,7 @@ claims = [
     ("RECOMMEND beats CURRENT (blind metres per 100 m)", blind["recommend"] < blind["current"],
      f"{blind['recommend']:.2f} against {blind['current']:.2f}"),
     ("RECOMMEND has the shortest tail (longest drop-out)",
-     longest["recommend"] <= min(longest["current"], longest["window"]),
+     longest["recommend"] < min(longest["current"], longest["window"]),
      f"{longest['recommend']:.1f} m; current {longest['current']:.1f}, window {longest['window']:.1f}"),
     ("every shopping list beats single-robot EBN", all(blind[s] < blind["ebn"] for s in ("current", "window", "recommend")),
      f"EBN {blind['ebn']:.2f}"),
