@@ -156,20 +156,20 @@ TEST(Merge, FastForwardCountsWhatItBrings) {
     ids.push_back(n.id);
     p.inserts.push_back({n, size_t(i + 1)});
   }
+  // robot1 has nothing of its own: each merge of robot0's branch is a fast-forward.
+  auto expect_fast_forward = [&](size_t inserted, size_t deleted) {
+    auto r = fleet.trade_result(1, 0, MergePolicy::union_);
+    ASSERT_TRUE(r.ok()) << r.status().message();
+    EXPECT_EQ(r->kind, MergeResult::Kind::fast_forward);
+    EXPECT_EQ(r->stats.inserted, inserted);
+    EXPECT_EQ(r->stats.deleted, deleted);
+  };
   ASSERT_TRUE(record_patch(fleet.on(0), p, "in", opts(0)).ok());
-  auto first = fleet.trade_result(1, 0, MergePolicy::union_);
-  ASSERT_TRUE(first.ok()) << first.status().message();
-  EXPECT_EQ(first->kind, MergeResult::Kind::fast_forward);
-  EXPECT_EQ(first->stats.inserted, 4u);
-  EXPECT_EQ(first->stats.deleted, 0u);
+  expect_fast_forward(4, 0);
   PatchInput del;
   del.deletes = {{ids[2], 1}};
   ASSERT_TRUE(record_patch(fleet.on(0), del, "in", opts(0)).ok());
-  auto second = fleet.trade_result(1, 0, MergePolicy::union_);
-  ASSERT_TRUE(second.ok()) << second.status().message();
-  EXPECT_EQ(second->kind, MergeResult::Kind::fast_forward);
-  EXPECT_EQ(second->stats.inserted, 0u);
-  EXPECT_EQ(second->stats.deleted, 1u);
+  expect_fast_forward(0, 1);
 }
 
 // Randomised commutation verification (Section IV-G) on the real merge: robots record and
