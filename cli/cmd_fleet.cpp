@@ -879,9 +879,20 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
     }
     pids[name] = *pid;
   }
-  // Wait for every robot; the first failure stops the others.
+  // Wait for every robot; the first failure stops the others. On a terminal, a line tells the
+  // forays driven and the trades made so far.
   auto t0 = std::chrono::steady_clock::now();
+  const bool tty = co.ctx.err == &std::cerr && ::isatty(2);
+  std::string shown;
   while (failure.ok() && !pids.empty()) {
+    if (tty) {
+      const size_t drives = c.robots.size() * c.rounds;
+      std::string line = fmt::format("fleet: trial {}/{} {}: {}/{} forays", trial + 1, c.trials, arm.name,
+                                     rb->board->exited(fleet::State::mapping), drives);
+      if (arm.trades()) line += fmt::format(", {}/{} trades", rb->board->exited(fleet::State::trading), drives);
+      if (line != shown) std::cerr << "\r" << line << std::flush;
+      shown = line;
+    }
     for (auto it = pids.begin(); it != pids.end();) {
       int status = 0;
       pid_t w = ::waitpid(it->second, &status, WNOHANG);
@@ -907,6 +918,7 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
       failure = Error(Code::io, "trial {}, arm {}: the robots ran for 6 hours", trial, arm.name);
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
+  if (!shown.empty()) std::cerr << "\r" << std::string(shown.size(), ' ') << "\r" << std::flush;
   for (const auto& [name, pid] : pids) {
     ::kill(pid, SIGTERM);
     wait_for(pid);

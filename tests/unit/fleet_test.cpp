@@ -544,6 +544,8 @@ TEST(FleetBoard, SerialisedStateAdmitsRobotsOneByOneInFleetOrder) {
   for (const std::string& r : kThree) expect_go(b, r, State::trading, 0);
   EXPECT_EQ(b.most_busy(), 3u);
   for (const std::string& r : kThree) expect_exit(b, r, State::trading, 0);
+  EXPECT_EQ(b.exited(State::mapping), 3u);
+  EXPECT_EQ(b.exited(State::trading), 3u);
   // And the order holds in the next round too.
   for (const std::string& r : kThree) expect_go(b, r, State::mapping, 1);
   for (const std::string& r : kThree) expect_exit(b, r, State::mapping, 1);

@@ -78,6 +78,15 @@ bool Board::finished() const {
   return true;
 }
 
+size_t Board::exited(State state) const {
+  std::lock_guard lock(mu_);
+  const long long per = static_cast<long long>(kStatesPerRound), first = static_cast<long long>(state);
+  size_t n = 0;
+  for (const auto& [r, e] : exited_)
+    if (e >= first) n += size_t((e - first) / per + 1);
+  return n;
+}
+
 size_t Board::most_busy() const {
   std::lock_guard lock(mu_);
   return most_busy_;

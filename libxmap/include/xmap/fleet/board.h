@@ -48,6 +48,8 @@ class Board {
 
   // Every robot has exited the last step.
   bool finished() const;
+  // How many (robot, round) pairs have left `state`: forays driven, trades made (progress).
+  size_t exited(State state) const;
   // The largest number of robots ever busy at once (a test checks it never passes `jobs`).
   size_t most_busy() const;
   // (θ, ψ) of each robot as last published, "idle" before the first.
