@@ -9,6 +9,7 @@
 // coordinator's only part in a run is the board: robots publish (state, semaphore) to it and
 // enter a state only when it says so (xmap/fleet/board.h). Results go to CSV files, plots and a
 // report under DIR.
+#include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -675,25 +676,51 @@ void write_row(Output& o, const Row& r) {
 }
 
 // Robots on hosts of their own: one network namespace each, joined to the coordinator by a
-// veth pair on one bridge (10.213.0.1/16; robot i at 10.213.0.(i+2)). Needs root. Torn down
-// when destroyed, so a failed run leaves no namespace behind.
+// veth pair on one bridge (10.213.0.1/16; robot i at 10.213.0.(i+2)). Each namespace is held
+// by a `sleep infinity` started in it (unshare), and robots and `ip` enter it with setns: no
+// named namespaces (`ip netns` mounts /run/netns and re-mounts /sys, which chroots lack).
+// Needs root. Torn down when destroyed, so a failed run leaves nothing behind.
 struct Hosts {
   std::string ip_program, bridge, log;
-  std::vector<std::string> namespaces;
-  std::map<std::string, std::string> address, netns;  // robot -> its IPv4 address, its namespace
+  std::vector<pid_t> holders;
+  std::map<std::string, std::string> address;  // robot -> its IPv4 address
+  std::map<std::string, int> netns;            // robot -> an open /proc/HOLDER/ns/net
   static constexpr const char* kBridgeAddress = "10.213.0.1";
 
-  Status ip(const std::vector<std::string>& args) const {
+  Status ip(const std::vector<std::string>& args, int in_netns = -1) const {
     std::vector<std::string> argv = {ip_program};
     argv.insert(argv.end(), args.begin(), args.end());
-    XMAP_ASSIGN(Finished f, run(argv, "", {}, log));
+    SpawnNetwork where;
+    where.netns = in_netns;
+    XMAP_ASSIGN(Finished f, run(argv, "", {}, log, where));
     if (f.code != 0) return Error(Code::io, "'ip {}' exited {}:{}", fmt::join(args, " "), f.code, tail_of(log));
     return Status::Ok();
   }
+  // A process in a network namespace of its own; the namespace, open.
+  Result<int> hold(const std::string& sleep_program) {
+    SpawnNetwork fresh;
+    fresh.new_netns = true;
+    XMAP_ASSIGN(pid_t pid, spawn({sleep_program, "infinity"}, "", {}, log, fresh));
+    holders.push_back(pid);
+    std::error_code ec;
+    const fs::path ours = fs::read_symlink("/proc/self/ns/net", ec);
+    const std::string theirs = fmt::format("/proc/{}/ns/net", pid);
+    for (int i = 0; i < 200; ++i) {  // until the child has unshared (or exited)
+      fs::path ns = fs::read_symlink(theirs, ec);
+      if (!ec && ns != ours) {
+        int fd = ::open(theirs.c_str(), O_RDONLY | O_CLOEXEC);
+        if (fd < 0) break;
+        return fd;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    return Error(Code::io, "no network namespace of its own for a robot (unshare failed?):{}", tail_of(log));
+  }
   Status make(const std::vector<std::string>& robots, const fs::path& log_file) {
-    if (::geteuid() != 0) return Error(Code::invalid, "netns: true needs root (ip netns, veth pairs, a bridge)");
+    if (::geteuid() != 0) return Error(Code::invalid, "netns: true needs root (network namespaces, veth pairs, a bridge)");
     if (robots.size() > 250) return Error(Code::invalid, "netns: true takes at most 250 robots");
     XMAP_ASSIGN(ip_program, find_program("ip"));
+    XMAP_ASSIGN(std::string sleep_program, find_program("sleep"));
     log = log_file.string();
     const std::string tag = std::to_string(::getpid() % 100000);
     bridge = "xmb" + tag;
@@ -701,24 +728,28 @@ struct Hosts {
     XMAP_TRY(ip({"addr", "add", std::string(kBridgeAddress) + "/16", "dev", bridge}));
     XMAP_TRY(ip({"link", "set", bridge, "up"}));
     for (size_t i = 0; i < robots.size(); ++i) {
-      const std::string ns = fmt::format("xmap-{}-{}", tag, i), host_end = fmt::format("xh{}-{}", tag, i),
-                        robot_end = fmt::format("xr{}-{}", tag, i), addr = fmt::format("10.213.0.{}", i + 2);
-      XMAP_TRY(ip({"netns", "add", ns}));
-      namespaces.push_back(ns);
+      const std::string host_end = fmt::format("xh{}-{}", tag, i), robot_end = fmt::format("xr{}-{}", tag, i),
+                        addr = fmt::format("10.213.0.{}", i + 2);
+      XMAP_ASSIGN(int fd, hold(sleep_program));
+      netns[robots[i]] = fd;
       XMAP_TRY(ip({"link", "add", host_end, "type", "veth", "peer", "name", robot_end}));
-      XMAP_TRY(ip({"link", "set", robot_end, "netns", ns}));
+      XMAP_TRY(ip({"link", "set", robot_end, "netns", std::to_string(holders.back())}));
       XMAP_TRY(ip({"link", "set", host_end, "master", bridge}));
       XMAP_TRY(ip({"link", "set", host_end, "up"}));
-      XMAP_TRY(ip({"-n", ns, "addr", "add", addr + "/16", "dev", robot_end}));
-      XMAP_TRY(ip({"-n", ns, "link", "set", robot_end, "up"}));
-      XMAP_TRY(ip({"-n", ns, "link", "set", "lo", "up"}));
+      XMAP_TRY(ip({"addr", "add", addr + "/16", "dev", robot_end}, fd));
+      XMAP_TRY(ip({"link", "set", robot_end, "up"}, fd));
+      XMAP_TRY(ip({"link", "set", "lo", "up"}, fd));
       address[robots[i]] = addr;
-      netns[robots[i]] = ns;
     }
     return Status::Ok();
   }
   ~Hosts() {
-    for (const std::string& ns : namespaces) (void)ip({"netns", "del", ns});  // its veth end goes too
+    // A namespace goes with its last process, and its veth pair with it.
+    for (pid_t h : holders) {
+      ::kill(h, SIGTERM);
+      wait_for(h);
+    }
+    for (const auto& [robot, fd] : netns) ::close(fd);
     if (!bridge.empty()) (void)ip({"link", "del", bridge});
   }
 };
@@ -870,9 +901,9 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
   for (const std::string& name : c.robots) {
     std::vector<std::string> argv = {(executable_dir() / "xmap-vision").string(), "fleet", "robot", "--board", board,
                                      "--name", name};
-    if (co.hosts)  // ip netns exec execs the robot: its pid is the robot's
-      argv.insert(argv.begin(), {co.hosts->ip_program, "netns", "exec", co.hosts->netns.at(name)});
-    auto pid = spawn(argv, "", {}, (dir / (name + ".log")).string());
+    SpawnNetwork where;  // with netns: true, the robot's own namespace
+    if (co.hosts) where.netns = co.hosts->netns.at(name);
+    auto pid = spawn(argv, "", {}, (dir / (name + ".log")).string(), where);
     if (!pid.ok()) {
       failure = pid.status();
       break;

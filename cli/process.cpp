@@ -2,6 +2,7 @@
 
 #include <arpa/inet.h>
 #include <fcntl.h>
+#include <sched.h>
 #include <netinet/in.h>
 #include <signal.h>
 #include <sys/prctl.h>
@@ -27,6 +28,11 @@ std::filesystem::path executable_dir() {
 
 Result<pid_t> spawn(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
                     const std::string& log) {
+  return spawn(argv, cwd, env, log, SpawnNetwork{});
+}
+
+Result<pid_t> spawn(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
+                    const std::string& log, const SpawnNetwork& network) {
   std::vector<std::string> envs;
   std::set<std::string> keys;
   for (const std::string& e : env) keys.insert(e.substr(0, e.find('=')));
@@ -67,6 +73,8 @@ Result<pid_t> spawn(const std::vector<std::string>& argv, const std::string& cwd
       ::dup2(out, 2);
     }
     if (!cwd.empty() && ::chdir(cwd.c_str()) != 0) ::_exit(126);
+    if (network.new_netns && ::unshare(CLONE_NEWNET) != 0) ::_exit(125);
+    if (network.netns >= 0 && ::setns(network.netns, CLONE_NEWNET) != 0) ::_exit(125);
     ::execve(av[0], av.data(), ev.data());
     ::_exit(127);
   }
@@ -87,8 +95,8 @@ Finished wait_for(pid_t pid) {
 }
 
 Result<Finished> run(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
-                     const std::string& log) {
-  XMAP_ASSIGN(pid_t pid, spawn(argv, cwd, env, log));
+                     const std::string& log, const SpawnNetwork& network) {
+  XMAP_ASSIGN(pid_t pid, spawn(argv, cwd, env, log, network));
   return wait_for(pid);
 }
 

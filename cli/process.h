@@ -25,6 +25,15 @@ std::filesystem::path executable_dir();
 Result<pid_t> spawn(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
                     const std::string& log);
 
+// Where the child's network is: in a new network namespace of its own (unshare), or in the one
+// `netns` (an open /proc/PID/ns/net) names (setns). A child that cannot get there exits 125.
+struct SpawnNetwork {
+  bool new_netns = false;
+  int netns = -1;
+};
+Result<pid_t> spawn(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
+                    const std::string& log, const SpawnNetwork& network);
+
 struct Finished {
   int code = 0;  // exit status, or 128 + signal
   double cpu_seconds = 0;  // user + system of the child and its waited-for children
@@ -33,7 +42,7 @@ struct Finished {
 Finished wait_for(pid_t pid);
 // spawn, then wait_for.
 Result<Finished> run(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
-                     const std::string& log);
+                     const std::string& log, const SpawnNetwork& network = {});
 
 // The last `lines` lines of a file, each on a new line indented by two spaces (for errors that
 // quote a child's log); empty when there is no such file.

@@ -64,7 +64,7 @@ test_expect_success 'the same seed gives byte-identical results with --jobs 1 an
 test_expect_success 'robots on hosts of their own (network namespaces) give the same results' '
 	sed "s/^seed: 5/seed: 5\nnetns: true/" fleet.yaml >netns.yaml &&
 	grep "^netns: true" netns.yaml &&
-	xmap fleet run netns.yaml --out four --jobs 2 --cache cache >/dev/null 2>err &&
+	{ xmap fleet run netns.yaml --out four --jobs 2 --cache cache >/dev/null 2>err || { cat err; false; }; } &&
 	# All but the market bytes, which carry the addresses (HTTP Host, the git URL in hello):
 	# 10.213.0.3 is a byte longer than 127.0.0.1.
 	cut -d, -f1-23,26- one/drives.csv >one.cut && cut -d, -f1-23,26- four/drives.csv >four.cut &&
@@ -72,8 +72,7 @@ test_expect_success 'robots on hosts of their own (network namespaces) give the 
 	test_cmp one.cut four.cut &&
 	test_cmp one/dropouts.csv four/dropouts.csv &&
 	grep "\"10\.213\.0\.[0-9]*:[0-9]*\"" four/runs/trial-0/all/robot1.trade-0.json &&
-	! ip netns list | grep "^xmap-" &&
-	! ip link show | grep " xmb[0-9]*:"
+	! ip link show | grep " xmb[0-9]*:\| xh[0-9]*-[0-9]*@"
 '
 
 test_expect_success 'another seed plans another experiment' '
