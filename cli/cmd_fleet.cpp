@@ -678,8 +678,9 @@ void write_row(Output& o, const Row& r) {
 // Robots on hosts of their own: one network namespace each, joined to the coordinator by a
 // veth pair on one bridge (10.213.0.1/16; robot i at 10.213.0.(i+2)). Each namespace is held
 // by a `sleep infinity` started in it (unshare), and robots and `ip` enter it with setns: no
-// named namespaces (`ip netns` mounts /run/netns and re-mounts /sys, which chroots lack).
-// Needs root. Torn down when destroyed, so a failed run leaves nothing behind.
+// named namespaces, so nothing is mounted (`ip netns` bind-mounts /run/netns, which stayed
+// behind in a fresh-machine root). Needs root (run_fleet checks it before anything is
+// written). Torn down when destroyed, so a failed run leaves nothing behind.
 struct Hosts {
   std::string ip_program, bridge, log;
   std::vector<pid_t> holders;
@@ -717,7 +718,6 @@ struct Hosts {
     return Error(Code::io, "no network namespace of its own for a robot (unshare failed?):{}", tail_of(log));
   }
   Status make(const std::vector<std::string>& robots, const fs::path& log_file) {
-    if (::geteuid() != 0) return Error(Code::invalid, "netns: true needs root (network namespaces, veth pairs, a bridge)");
     if (robots.size() > 250) return Error(Code::invalid, "netns: true takes at most 250 robots");
     XMAP_ASSIGN(ip_program, find_program("ip"));
     XMAP_ASSIGN(std::string sleep_program, find_program("sleep"));
@@ -1126,7 +1126,7 @@ int run_fleet(Context& ctx, const FleetArgs& a) {
     config.latency_ms = *a.latency;
   }
   if (config.netns && ::geteuid() != 0)
-    return report(ctx, Error(Code::invalid, "{}: netns: true needs root (ip netns, veth pairs, a bridge)", a.file));
+    return report(ctx, Error(Code::invalid, "{}: netns: true needs root (network namespaces, veth pairs, a bridge)", a.file));
   std::error_code ec;
   if (a.out.empty()) return report(ctx, Error(Code::invalid, "--out DIR is required"));
   if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec) && !a.force)
