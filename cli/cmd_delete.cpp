@@ -12,7 +12,7 @@ struct DeleteArgs {
 };
 
 int run_delete(Context& ctx, const DeleteArgs& a) {
-  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   XMAP_ASSIGN_OR_REPORT(PatchOptions opts, patch_options(ctx, repo, a.agent, a.message));
   PatchInput patch;
   for (size_t i = 0; i < a.ids.size(); ++i) {

@@ -10,7 +10,7 @@ struct FetchArgs {
 };
 
 int run_fetch(Context& ctx, const FetchArgs& a) {
-  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   XMAP_ASSIGN_OR_REPORT(std::string url, remote_url(repo.git_dir(), a.remote));
   XMAP_ASSIGN_OR_REPORT(bool configured, is_remote(repo.git_dir(), a.remote));
   std::string tracking = configured ? a.remote : "";  // a path or URL: FETCH_HEAD only

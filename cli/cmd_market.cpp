@@ -116,7 +116,7 @@ int run_catalogue(Context& ctx, const MarketArgs& a) {
 
 // publish: freezes what `xmap serve --published` serves (the map's commit and the ledger's).
 int run_publish(Context& ctx, const MarketArgs& a) {
-  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   XMAP_ASSIGN_OR_REPORT(auto policy, repo_product_policy(repo));
   XMAP_ASSIGN_OR_REPORT(Published p, publish_for_serving(repo, *policy, resolve_agent(repo, a.agent)));
   if (a.json)
@@ -159,7 +159,7 @@ int run_advise(Context& ctx, const MarketArgs& a) {
 // as a trade with it, and a receipt sent.
 int run_buy(Context& ctx, const MarketArgs& a) {
   XMAP_ASSIGN_OR_REPORT(PeerAddress addr, parse_peer(a.peer));
-  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   XMAP_ASSIGN_OR_REPORT(PatchOptions commit, patch_options(ctx, repo, a.agent, ""));
   net::Client client(addr.host, addr.port, client_limits(a.timeout_ms));
   XMAP_ASSIGN_OR_REPORT(Hello hello, get_hello(client));

@@ -72,7 +72,7 @@ struct MergeArgs {
 };
 
 int run_merge(Context& ctx, const MergeArgs& a) {
-  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   XMAP_ASSIGN_OR_REPORT(MergePolicy policy, parse_policy(a.policy));
   XMAP_ASSIGN_OR_REPORT(Oid theirs, resolve_rev(repo, a.rev));
   MergeOptions o;

@@ -20,7 +20,7 @@ struct PullArgs {
 };
 
 int run_pull(Context& ctx, const PullArgs& a) {
-  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   XMAP_ASSIGN_OR_REPORT(MergePolicy policy, parse_policy(a.policy));
   MergeOptions o;
   o.policy = policy;

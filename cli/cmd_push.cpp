@@ -10,7 +10,7 @@ struct PushArgs {
 };
 
 int run_push(Context& ctx, const PushArgs& a) {
-  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   XMAP_ASSIGN_OR_REPORT(std::string url, remote_url(repo.git_dir(), a.remote));
   Status s = push_branch(repo.git_dir(), url, "main", transfer_options(ctx, a.quiet));
   if (s.ok() && !a.quiet) *ctx.err << "pushed main to " << a.remote << "\n";

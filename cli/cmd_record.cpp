@@ -42,7 +42,7 @@ int run_record(Context& ctx, const RecordArgs& a) {
     *ctx.err << "error: give exactly one of --nodes FILE and --frames DIR|VIDEO\n";
     return kExitUsage;
   }
-  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   XMAP_ASSIGN_OR_REPORT(PatchOptions opts, patch_options(ctx, repo, a.agent, a.message));
   if (!a.foray.frames.empty()) {
     // Frames need OpenCV's image and video I/O, which only xmap-vision links.

@@ -13,7 +13,7 @@ struct RevertArgs {
 };
 
 int run_revert(Context& ctx, const RevertArgs& a) {
-  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   XMAP_ASSIGN_OR_REPORT(PatchOptions opts, patch_options(ctx, repo, a.agent, a.message));
   XMAP_ASSIGN_OR_REPORT(Oid commit, resolve_rev(repo, a.rev));
   XMAP_ASSIGN_OR_REPORT(PatchResult r, revert_patch(repo, commit, opts));

@@ -127,7 +127,7 @@ int run_trade(Context& ctx, const TradeArgs& a) {
     sellers.push_back(std::move(s));
   }
 
-  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   XMAP_ASSIGN_OR_REPORT(PatchOptions commit, patch_options(ctx, repo, a.agent, ""));
   const std::string agent = commit.agent;
   XMAP_ASSIGN_OR_REPORT(auto policy, repo_product_policy(repo));
@@ -401,7 +401,7 @@ int run_trade(Context& ctx, const TradeArgs& a) {
 int run_central(Context& ctx, const TradeArgs& a) {
   if (a.peers.size() != 1)
     return report(ctx, Error(Code::invalid, "the central strategy trades with exactly one server (got {})", a.peers.size()));
-  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository(ctx));
+  XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   // A configured remote names the server in merge commits (as pull does): its URL may change
   // between runs (a port), the history should not.
   XMAP_ASSIGN_OR_REPORT(const std::string url, remote_url(repo.git_dir(), a.peers.front()));

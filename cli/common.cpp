@@ -32,6 +32,22 @@ Result<Repository> open_repository(Context& ctx) {
   return Repository::open(ec ? "." : here, in_hook);
 }
 
+Result<Repository> open_repository_for_write(Context& ctx) {
+  XMAP_ASSIGN(Repository repo, open_repository(ctx));
+  std::string t = repo.config_string("xmap.lockTimeout");
+  double seconds = 60;
+  if (!t.empty()) {
+    auto [p, ec] = std::from_chars(t.data(), t.data() + t.size(), seconds);
+    if (ec != std::errc() || p != t.data() + t.size() || !(seconds >= 0) || seconds > 86400)
+      return Error(Code::invalid, "xmap.lockTimeout must be seconds from 0 to 86400, not '{}'", t);
+  }
+  std::vector<std::string> removed;
+  XMAP_TRY(repo.lock_writers(std::chrono::milliseconds(int64_t(seconds * 1000)), &removed));
+  for (const std::string& f : removed)
+    *ctx.err << "warning: removed '" << f << "', left behind by an xmap process killed while it wrote\n";
+  return repo;
+}
+
 std::string resolve_agent(const Repository& repo, const std::string& flag) {
   if (!flag.empty()) return flag;
   std::string a = repo.config_string("xmap.agent");

@@ -41,6 +41,10 @@ struct Context {
 int report(Context& ctx, const Status& status);
 
 Result<Repository> open_repository(Context& ctx);
+// Opens the repository and takes its writer lock for the command's lifetime, waiting up to
+// xmap.lockTimeout seconds (default 60) for another xmap that writes it. Warns of the lock
+// files of a killed writer that it removed.
+Result<Repository> open_repository_for_write(Context& ctx);
 
 // --agent, else xmap.agent, else user.name when it is a valid agent name, else "anonymous".
 std::string resolve_agent(const Repository& repo, const std::string& flag);

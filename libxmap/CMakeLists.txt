@@ -30,7 +30,8 @@ add_library(xmap_storage STATIC
   src/storage/derive.cpp
   src/storage/live.cpp
   src/storage/remote.cpp
-  src/storage/document.cpp)
+  src/storage/document.cpp
+  src/storage/writer_lock.cpp)
 target_link_libraries(xmap_storage PUBLIC xmap_model
   PRIVATE xmap_warnings PkgConfig::LIBGIT2 ZLIB::ZLIB)
 

@@ -1,6 +1,12 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
+# The I/O fault shim (t3200): LD_PRELOADed into xmap, it fills the disk or fails fsync.
+add_library(xmap_faultinject MODULE support/faultinject.c)
+target_compile_options(xmap_faultinject PRIVATE -Wall -Wextra $<$<BOOL:${XMAP_WERROR}>:-Werror>)
+target_link_libraries(xmap_faultinject PRIVATE ${CMAKE_DL_LIBS})
+set_target_properties(xmap_faultinject PROPERTIES PREFIX "")
+
 add_subdirectory(unit)
 add_subdirectory(shell)
 add_subdirectory(bench)

@@ -22,9 +22,12 @@ set(XMAP_SHELL_TESTS
   t2700-fleet
   t2750-case-studies
   t2800-central-load
+  t3000-crash
+  t3100-concurrent
+  t3200-io-faults
 )
 foreach(t ${XMAP_SHELL_TESTS})
   add_test(NAME shell/${t} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${t}.sh)
   set_tests_properties(shell/${t} PROPERTIES
-    ENVIRONMENT "XMAP=$<TARGET_FILE:xmap_exe>;XMAP_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+    ENVIRONMENT "XMAP=$<TARGET_FILE:xmap_exe>;XMAP_SOURCE_DIR=${PROJECT_SOURCE_DIR};XMAP_FAULTINJECT=$<TARGET_FILE:xmap_faultinject>")
 endforeach()

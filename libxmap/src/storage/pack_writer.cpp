@@ -193,8 +193,16 @@ Status PackWriter::finish(std::string* name) {
   std::vector<std::string_view> pack_parts{header};
   for (const Chunk& c : chunks_) pack_parts.emplace_back(c.data.get(), c.size);
   pack_parts.push_back(sum);
-  XMAP_TRY(write_durably(pack_dir_, base + ".pack", pack_parts, durable_));
-  XMAP_TRY(write_durably(pack_dir_, base + ".idx", {std::string_view(idx)}, durable_));
+  // A pack is named by its checksum: one that exists with its index holds these very objects.
+  std::string pack_path = base + ".pack", idx_path = base + ".idx";
+  bool had_pack = ::access(pack_path.c_str(), F_OK) == 0;
+  if (!had_pack || ::access(idx_path.c_str(), F_OK) != 0) {
+    XMAP_TRY(write_durably(pack_dir_, pack_path, pack_parts, durable_));
+    if (Status s = write_durably(pack_dir_, idx_path, {std::string_view(idx)}, durable_); !s.ok()) {
+      if (!had_pack) ::unlink(pack_path.c_str());  // no pack without its index
+      return s;
+    }
+  }
   if (durable_) {
     int dfd = ::open(pack_dir_.c_str(), O_RDONLY | O_DIRECTORY);
     if (dfd < 0) return errno_status("unable to open", pack_dir_);

@@ -11,6 +11,7 @@
 #include <fmt/ranges.h>
 
 #include "git.h"
+#include "xmap/storage/writer_lock.h"
 
 namespace xmap {
 namespace {
@@ -224,6 +225,20 @@ class GitQuarantine final : public Quarantine {
       git_odb_refresh(odb);
       git_odb_free(odb);
     }
+    std::vector<std::string> locks;
+    if (remote.empty()) {
+      locks = ref_lock_files("FETCH_HEAD");
+    } else {
+      for (const auto& [branch, id] : branches_) {
+        auto l = ref_lock_files(fmt::format("refs/remotes/{}/{}", remote, branch));
+        locks.insert(locks.end(), l.begin(), l.end());
+      }
+    }
+    XMAP_TRY(WriterLock::begin_ref_update(real_dir_, locks));
+    struct EndUpdate {
+      const std::string& dir;
+      ~EndUpdate() { WriterLock::end_ref_update(dir); }
+    } end_update{real_dir_};
     if (remote.empty()) {
       // A peer named by path or URL, not a configured remote: as git, only FETCH_HEAD records
       // what came (the peer's HEAD branch).

@@ -10,6 +10,7 @@
 #include "pack_writer.h"
 #include "tree_writer.h"
 #include "xmap/model/codec.h"
+#include "xmap/storage/writer_lock.h"
 
 namespace xmap {
 
@@ -19,6 +20,7 @@ struct Repository::Impl {
   std::string git_dir;
   std::string branch;  // empty: HEAD's
   bool durable = true;
+  std::optional<WriterLock> writer;
 };
 
 namespace {
@@ -380,6 +382,13 @@ Result<std::vector<Repository::TreeItem>> Repository::list_tree(const Oid& tree)
   return out;
 }
 
+Status Repository::lock_writers(std::chrono::milliseconds timeout, std::vector<std::string>* removed) {
+  if (impl_->writer) return Status::Ok();
+  XMAP_ASSIGN(WriterLock lock, WriterLock::acquire(impl_->git_dir, timeout, removed));
+  impl_->writer.emplace(std::move(lock));
+  return Status::Ok();
+}
+
 std::unique_ptr<WriteBatch> Repository::begin_write() {
   return std::make_unique<PackBatch>(impl_->repo.get(), impl_->format, impl_->git_dir + "objects/pack",
                                      impl_->durable);
@@ -396,7 +405,9 @@ Status Repository::update_head(const Oid& expected, const Oid& target, std::stri
   git_oid want = git::to_git(target), old = git::to_git(expected);
   git_reference* out = nullptr;
   std::string msg(reflog_message);
+  XMAP_TRY(WriterLock::begin_ref_update(impl_->git_dir, ref_lock_files(branch)));
   int rc = git_reference_create_matching(&out, repo, branch.c_str(), &want, 1, &old, msg.c_str());
+  WriterLock::end_ref_update(impl_->git_dir);
   if (rc == GIT_EMODIFIED)
     return Error(Code::not_fast_forward, "'{}' moved while this command ran; nothing was changed", branch);
   if (rc == GIT_ELOCKED)
@@ -412,6 +423,7 @@ Status Repository::update_ref(const std::string& ref, const std::optional<Oid>& 
   git_reference* out = nullptr;
   std::string msg(reflog_message);
   int rc;
+  XMAP_TRY(WriterLock::begin_ref_update(impl_->git_dir, ref_lock_files(ref)));
   if (expected) {
     git_oid old = git::to_git(*expected);
     rc = git_reference_create_matching(&out, impl_->repo.get(), ref.c_str(), &want, 1, &old, msg.c_str());
@@ -420,6 +432,7 @@ Status Repository::update_ref(const std::string& ref, const std::optional<Oid>& 
     rc = git_reference_create(&out, impl_->repo.get(), ref.c_str(), &want, 0, msg.c_str());
     if (rc == GIT_EEXISTS) rc = GIT_EMODIFIED;
   }
+  WriterLock::end_ref_update(impl_->git_dir);
   if (rc == GIT_EMODIFIED)
     return Error(Code::not_fast_forward, "'{}' moved while this command ran; nothing was changed", ref);
   if (rc == GIT_ELOCKED) return Error(Code::locked, "'{}' is locked by another process; nothing was changed", ref);

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <array>
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -192,6 +193,11 @@ class Repository {
     Oid id;
   };
   Result<std::vector<TreeItem>> list_tree(const Oid& tree) const;
+
+  // Takes this repository's writer lock (WriterLock) for as long as this object lives, waiting
+  // up to `timeout` for another process to release it. Lock files left by a writer that was
+  // killed are removed; their paths are appended to `removed`.
+  Status lock_writers(std::chrono::milliseconds timeout, std::vector<std::string>* removed = nullptr);
 
   std::unique_ptr<WriteBatch> begin_write();
   // Moves the current branch from `expected` to `target` by compare-and-swap: Code::
