@@ -36,6 +36,8 @@ add_library(xmap_cli STATIC
   forward.cpp
   plot.cpp
   process.cpp
+  signing.cpp
+  cmd_signers.cpp
   transfer.cpp)
 target_include_directories(xmap_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_compile_definitions(xmap_cli PUBLIC XMAP_VERSION="${PROJECT_VERSION}")

@@ -1,5 +1,6 @@
 // xmap fetch: receive a peer's patches into quarantine, verify them, then take them in.
 #include "transfer.h"
+#include "signing.h"
 
 namespace xmap::cli {
 namespace {
@@ -14,8 +15,9 @@ int run_fetch(Context& ctx, const FetchArgs& a) {
   XMAP_ASSIGN_OR_REPORT(std::string url, remote_url(repo.git_dir(), a.remote));
   XMAP_ASSIGN_OR_REPORT(bool configured, is_remote(repo.git_dir(), a.remote));
   std::string tracking = configured ? a.remote : "";  // a path or URL: FETCH_HEAD only
-  XMAP_ASSIGN_OR_REPORT(FetchReport r,
-                        fetch_verified(repo.git_dir(), repo.format(), url, tracking, transfer_options(ctx, a.quiet)));
+  FetchOptions options = transfer_options(ctx, a.quiet);
+  if (Status s = add_signature_check(ctx, repo, options); !s.ok()) return report(ctx, s);
+  XMAP_ASSIGN_OR_REPORT(FetchReport r, fetch_verified(repo.git_dir(), repo.format(), url, tracking, options));
   if (a.json) *ctx.out << fetch_json(r).dump() << "\n";
   else if (!a.quiet) print_fetch(ctx, configured ? a.remote : "FETCH_HEAD", r);
   return kExitOk;

@@ -1,5 +1,6 @@
 // xmap fsck: the integrity battery on a state.
 #include "common.h"
+#include "signing.h"
 #include "xmap/merge/fsck.h"
 
 namespace xmap::cli {
@@ -15,6 +16,17 @@ int run_fsck(Context& ctx, const FsckArgs& a) {
   XMAP_ASSIGN_OR_REPORT(Oid c, resolve_rev(repo, a.rev));
   XMAP_ASSIGN_OR_REPORT(CommitInfo info, repo.read_commit(c));
   XMAP_ASSIGN_OR_REPORT(FsckReport r, fsck_state(repo, info.tree));
+  // A repository that takes signed patches only checks the signatures too: of the commit named,
+  // or of HEAD's whole history.
+  XMAP_ASSIGN_OR_REPORT(CommitCheck check, signature_check(ctx, repo));
+  if (check) {
+    std::vector<Oid> commits{c};
+    if (a.rev.empty()) {
+      XMAP_ASSIGN_OR_REPORT(commits, repo.commits_between(c, std::nullopt));
+    }
+    for (const Oid& k : commits)
+      if (Status s = check(repo, k); !s.ok()) r.problems.push_back({"bad-signature", k.hex(), s.message()});
+  }
   if (a.json) {
     nlohmann::json problems = nlohmann::json::array();
     for (const auto& p : r.problems) problems.push_back({{"id", p.id}, {"object", p.object}, {"message", p.message}});

@@ -1,5 +1,6 @@
 // xmap merge: merge another state's history into the current branch.
 #include "common.h"
+#include "signing.h"
 #include "vision.h"
 #include "xmap/merge/merge.h"
 
@@ -75,6 +76,9 @@ int run_merge(Context& ctx, const MergeArgs& a) {
   XMAP_ASSIGN_OR_REPORT(Repository repo, open_repository_for_write(ctx));
   XMAP_ASSIGN_OR_REPORT(MergePolicy policy, parse_policy(a.policy));
   XMAP_ASSIGN_OR_REPORT(Oid theirs, resolve_rev(repo, a.rev));
+  XMAP_ASSIGN_OR_REPORT(CommitCheck check, signature_check(ctx, repo));
+  XMAP_ASSIGN_OR_REPORT(Oid ours, repo.head());
+  if (Status s = check_commits(repo, check, theirs, ours); !s.ok()) return report(ctx, s);
   MergeOptions o;
   o.policy = policy;
   if (!a.choice.empty()) o.choice = parse_choice(a.choice);

@@ -1,5 +1,6 @@
 // xmap pull: fetch from a peer, then merge its HEAD branch.
 #include "transfer.h"
+#include "signing.h"
 #include "vision.h"
 #include "xmap/merge/merge.h"
 
@@ -30,14 +31,18 @@ int run_pull(Context& ctx, const PullArgs& a) {
   XMAP_ASSIGN_OR_REPORT(std::string url, remote_url(repo.git_dir(), a.remote));
   XMAP_ASSIGN_OR_REPORT(bool configured, is_remote(repo.git_dir(), a.remote));
   std::string tracking = configured ? a.remote : "";  // a path or URL: FETCH_HEAD only
-  XMAP_ASSIGN_OR_REPORT(FetchReport f,
-                        fetch_verified(repo.git_dir(), repo.format(), url, tracking, transfer_options(ctx, a.quiet)));
+  FetchOptions options = transfer_options(ctx, a.quiet);
+  if (Status s = add_signature_check(ctx, repo, options); !s.ok()) return report(ctx, s);
+  XMAP_ASSIGN_OR_REPORT(FetchReport f, fetch_verified(repo.git_dir(), repo.format(), url, tracking, options));
   Oid theirs;
   for (const auto& [b, id] : f.branches)
     if (b == f.head_branch) theirs = id;
   o.theirs_name = configured ? a.remote + "/" + f.head_branch : url;
   // Reopen: the fetched objects arrived in packs this handle has not seen.
   XMAP_ASSIGN_OR_REPORT(Repository fresh, open_repository(ctx));
+  // What an earlier fetch brought unchecked is checked now; the fetch's own commits once only.
+  XMAP_ASSIGN_OR_REPORT(Oid ours, fresh.head());
+  if (Status s = check_commits(fresh, options.check_commit, theirs, ours); !s.ok()) return report(ctx, s);
   XMAP_ASSIGN_OR_REPORT(std::unique_ptr<Matcher> matcher, repo_matcher(fresh));
   o.matcher = matcher.get();
   XMAP_ASSIGN_OR_REPORT(MergeResult m, merge_into_head(fresh, theirs, o));

@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "market.h"
+#include "signing.h"
 #include "transfer.h"
 #include "vision.h"
 #include "xmap/merge/fetch.h"
@@ -414,7 +415,9 @@ int run_central(Context& ctx, const TradeArgs& a) {
     if (attempts >= 20) return report(ctx, Error(Code::not_fast_forward, "the central server kept moving: gave up after 20 tries"));
     XMAP_ASSIGN_OR_REPORT(Repository r, open_repository(ctx));
     Clock downloading;
-    auto f = fetch_verified(r.git_dir(), r.format(), url, "", FetchOptions{});
+    FetchOptions fo;
+    if (Status s = add_signature_check(ctx, r, fo); !s.ok()) return report(ctx, s);
+    auto f = fetch_verified(r.git_dir(), r.format(), url, "", fo);
     downloading.add_to(costs["downloading"]);
     if (!f.ok() && f.status().code() != Code::not_found) return report(ctx, f.status());
     if (f.ok()) {

@@ -4,6 +4,8 @@
 #include <ctime>
 #include <filesystem>
 
+#include "signing.h"
+#include "xmap/storage/writer_lock.h"
 #include "xmap/model/codec.h"
 
 namespace xmap::cli {
@@ -29,7 +31,10 @@ Result<Repository> open_repository(Context& ctx) {
   // Inside a pre-receive hook git keeps the pushed objects in a quarantine that only its
   // environment variables reveal.
   bool in_hook = ctx.getenv("GIT_QUARANTINE_PATH") != nullptr && ctx.getenv("GIT_DIR") != nullptr;
-  return Repository::open(ec ? "." : here, in_hook);
+  XMAP_ASSIGN(Repository repo, Repository::open(ec ? "." : here, in_hook));
+  // Reopened inside a command that writes (to see fetched packs): it signs as the first did.
+  if (WriterLock::held(repo.git_dir())) XMAP_TRY(configure_signer(ctx, repo));
+  return repo;
 }
 
 Result<Repository> open_repository_for_write(Context& ctx) {
@@ -45,6 +50,7 @@ Result<Repository> open_repository_for_write(Context& ctx) {
   XMAP_TRY(repo.lock_writers(std::chrono::milliseconds(int64_t(seconds * 1000)), &removed));
   for (const std::string& f : removed)
     *ctx.err << "warning: removed '" << f << "', left behind by an xmap process killed while it wrote\n";
+  XMAP_TRY(configure_signer(ctx, repo));
   return repo;
 }
 

@@ -80,6 +80,7 @@ void setup_pull(CLI::App&, Context&);
 void setup_push(CLI::App&, Context&);
 void setup_clone(CLI::App&, Context&);
 void setup_hooks(CLI::App&, Context&);
+void setup_signers(CLI::App&, Context&);
 void setup_simulate(CLI::App&, Context&);
 void setup_serve(CLI::App&, Context&);
 void setup_market(CLI::App&, Context&);

@@ -20,6 +20,7 @@ constexpr xmap::cli::Setup kCommands[] = {
     xmap::cli::setup_diff,  xmap::cli::setup_export, xmap::cli::setup_fsck,   xmap::cli::setup_merge,
     xmap::cli::setup_remote, xmap::cli::setup_fetch, xmap::cli::setup_pull, xmap::cli::setup_push, xmap::cli::setup_clone, xmap::cli::setup_hooks, xmap::cli::setup_simulate,
     xmap::cli::setup_serve, xmap::cli::setup_market, xmap::cli::setup_trade, xmap::cli::setup_proxy,
+    xmap::cli::setup_signers,
 #ifdef XMAP_VISION
     xmap::cli::setup_vocab, xmap::cli::setup_world, xmap::cli::setup_localise, xmap::cli::setup_fleet,
 #else

@@ -13,6 +13,7 @@
 #include <charconv>
 #include <cmath>
 
+#include "signing.h"
 #include "transfer.h"
 #include "vision.h"
 #include "xmap/merge/fetch.h"
@@ -501,6 +502,7 @@ Result<Purchase> buy(Context& ctx, const Hello& seller, const std::optional<Cata
   const std::string ref = item ? item->ref : seller.ref;
   FetchOptions fo;
   if (!ref.empty()) fo.refs.push_back(ref);
+  XMAP_TRY(add_signature_check(ctx, repo, fo));
   double c0 = process_cpu_seconds();
   auto t0 = std::chrono::steady_clock::now();
   XMAP_ASSIGN(FetchReport f, fetch_verified(repo.git_dir(), repo.format(), seller.git, "", fo));

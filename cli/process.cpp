@@ -32,7 +32,7 @@ Result<pid_t> spawn(const std::vector<std::string>& argv, const std::string& cwd
 }
 
 Result<pid_t> spawn(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
-                    const std::string& log, const SpawnNetwork& network) {
+                    const std::string& log, const SpawnNetwork& network, const std::string& input) {
   std::vector<std::string> envs;
   std::set<std::string> keys;
   for (const std::string& e : env) keys.insert(e.substr(0, e.find('=')));
@@ -52,7 +52,11 @@ Result<pid_t> spawn(const std::vector<std::string>& argv, const std::string& cwd
     out = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
     if (out < 0) return Error(Code::io, "unable to open '{}': {}", log, std::strerror(errno));
   }
-  int in = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
+  int in = ::open(input.empty() ? "/dev/null" : input.c_str(), O_RDONLY | O_CLOEXEC);
+  if (in < 0 && !input.empty()) {
+    if (out >= 0) ::close(out);
+    return Error(Code::io, "unable to open '{}': {}", input, std::strerror(errno));
+  }
   const pid_t parent = ::getpid();
   pid_t pid = ::fork();
   if (pid < 0) {
@@ -95,8 +99,8 @@ Finished wait_for(pid_t pid) {
 }
 
 Result<Finished> run(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
-                     const std::string& log, const SpawnNetwork& network) {
-  XMAP_ASSIGN(pid_t pid, spawn(argv, cwd, env, log, network));
+                     const std::string& log, const SpawnNetwork& network, const std::string& input) {
+  XMAP_ASSIGN(pid_t pid, spawn(argv, cwd, env, log, network, input));
   return wait_for(pid);
 }
 

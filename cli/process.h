@@ -31,8 +31,9 @@ struct SpawnNetwork {
   bool new_netns = false;
   int netns = -1;
 };
+// `input` (non-empty) is a file the child reads as stdin instead of /dev/null.
 Result<pid_t> spawn(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
-                    const std::string& log, const SpawnNetwork& network);
+                    const std::string& log, const SpawnNetwork& network, const std::string& input = {});
 
 struct Finished {
   int code = 0;  // exit status, or 128 + signal
@@ -42,7 +43,7 @@ struct Finished {
 Finished wait_for(pid_t pid);
 // spawn, then wait_for.
 Result<Finished> run(const std::vector<std::string>& argv, const std::string& cwd, const std::vector<std::string>& env,
-                     const std::string& log, const SpawnNetwork& network = {});
+                     const std::string& log, const SpawnNetwork& network = {}, const std::string& input = {});
 
 // The last `lines` lines of a file, each on a new line indented by two spaces (for errors that
 // quote a child's log); empty when there is no such file.

@@ -11,7 +11,7 @@ packages="
   gnuplot-nox fonts-dejavu-core
   libopencv-dev opencv-doc visp-images-data
   libcpp-httplib-dev libbrotli-dev
-  libyaml-cpp-dev iproute2
+  libyaml-cpp-dev iproute2 openssh-client util-linux
 "
 
 missing=""

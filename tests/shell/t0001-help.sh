@@ -3,13 +3,13 @@ test_description='every command answers -h and --help with usage on stdout and e
 has a man page whose SYNOPSIS names it'
 . "$(dirname "$0")/test-lib.sh"
 
-commands="init record delete revert log show state stats diff export fsck merge remote fetch pull push clone hooks simulate serve market trade proxy vocab world localise fleet"
+commands="init record delete revert log show state stats diff export fsck merge remote fetch pull push clone hooks simulate serve market trade proxy signers vocab world localise fleet"
 # Commands with subcommands: `xmap CMD -h` lists them (its usage reads `xmap CMD [OPTIONS]
 # SUBCOMMAND`), each `xmap CMD SUB -h` prints its own usage, and CMD's page names each in its
 # SYNOPSIS. Entries are CMD:SUB.
 subcommands="remote:add remote:remove remote:list hooks:install simulate:convergence market:sample market:tender
 market:catalogue market:advise market:buy market:beliefs market:publish vocab:train vocab:show world:make world:foray
-world:conditions world:streets fleet:run fleet:robot"
+world:conditions world:streets fleet:run fleet:robot signers:add signers:remove signers:list"
 
 test_expect_success 'the command list matches doc/commands.md' '
 	sed -n "s/^- \`xmap \([a-z]*\).*/\1/p" "$XMAP_SOURCE_DIR/doc/commands.md" >doc-commands &&

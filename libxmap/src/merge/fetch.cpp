@@ -7,7 +7,8 @@
 namespace xmap {
 namespace {
 
-Result<FetchReport> verify_and_accept(Quarantine& q, const Format* format, const std::string& remote) {
+Result<FetchReport> verify_and_accept(Quarantine& q, const Format* format, const std::string& remote,
+                                      const FetchOptions& options) {
   FetchReport report;
   auto view = q.open_view();
   if (!view.ok())
@@ -17,6 +18,8 @@ Result<FetchReport> verify_and_accept(Quarantine& q, const Format* format, const
   std::unordered_set<std::string> verified;
   std::function<bool(const Oid&)> trusted = [&](const Oid& id) { return q.known(id); };
   for (const Oid& c : commits) XMAP_TRY(verify_commit(*view, c, want, trusted, verified));
+  if (options.check_commit)
+    for (const Oid& c : commits) XMAP_TRY(options.check_commit(*view, c));
   XMAP_TRY(q.accept(remote));
   report.branches = q.branches();
   report.head_branch = q.head_branch();
@@ -32,7 +35,7 @@ Result<FetchReport> verify_and_accept(Quarantine& q, const Format* format, const
 Result<FetchReport> fetch_verified(const std::string& git_dir, const Format& format, const std::string& url,
                                    const std::string& remote, const FetchOptions& options) {
   XMAP_ASSIGN(auto q, Quarantine::fetch(git_dir, url, options));
-  return verify_and_accept(*q, &format, remote);
+  return verify_and_accept(*q, &format, remote, options);
 }
 
 Result<FetchReport> clone_verified(const std::string& given_url, const std::string& dir, const std::string& remote,
@@ -51,7 +54,7 @@ Result<FetchReport> clone_verified(const std::string& given_url, const std::stri
   };
   auto q = Quarantine::fetch(dir, url, options);
   if (!q.ok()) return fail(q.status());
-  auto report = verify_and_accept(**q, nullptr, remote);
+  auto report = verify_and_accept(**q, nullptr, remote, options);
   if (!report.ok()) return fail(report.status());
   Oid head;
   for (const auto& [b, id] : report->branches)

@@ -194,7 +194,7 @@ Result<std::vector<PublishedProduct>> publish_products(Repository& repo, const O
     std::string message = fmt::format("Product {}: {} nodes\n\nXmap-Product: {}\nXmap-Agent: {}\nXmap-From: {}\n",
                                       product.empty() ? "(none)" : product, s.nodes, product,
                                       options.author.name, head.hex());
-    p.commit = batch->add_commit(p.tree, parents, options.author, options.author, message);
+    XMAP_ASSIGN(p.commit, batch->add_commit(p.tree, parents, options.author, options.author, message));
     p.changed = true;
     out.push_back(std::move(p));
   }

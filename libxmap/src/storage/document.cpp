@@ -26,7 +26,7 @@ Result<Oid> write_document(Repository& repo, const std::string& ref, const std::
   Oid tree = batch->add_tree({{name, 0100644, blob}});
   std::vector<Oid> parents;
   if (expected) parents.push_back(*expected);
-  Oid commit = batch->add_commit(tree, parents, author, author, message);
+  XMAP_ASSIGN(Oid commit, batch->add_commit(tree, parents, author, author, message));
   XMAP_TRY(batch->flush());
   XMAP_TRY(repo.update_ref(ref, expected, commit, "xmap: write document"));
   return commit;

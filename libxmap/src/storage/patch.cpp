@@ -44,7 +44,7 @@ Result<CommitInfo> commit_and_advance(Repository& repo, WriteBatch& batch, const
                                       std::span<const Oid> parents, const PatchOptions& options,
                                       const std::string& message) {
   Signature sig{options.agent, options.agent + "@xmap", options.time, options.offset_minutes};
-  Oid commit = batch.add_commit(tree, parents, sig, sig, message);
+  XMAP_ASSIGN(Oid commit, batch.add_commit(tree, parents, sig, sig, message));
   XMAP_TRY(batch.flush());
   std::string subject = message.substr(0, message.find('\n'));
   XMAP_TRY(repo.update_head(parents[0], commit, "xmap: " + subject));

@@ -350,11 +350,17 @@ Status push_branch(const std::string& git_dir, const std::string& url, const std
   git_push_options po = GIT_PUSH_OPTIONS_INIT;
   struct Payload {
     std::string rejected;
+    std::string remote;  // what the peer said on the side band: a hook's reasons
     TransferProgress progress;
     const FetchOptions* options;
-  } payload{{}, {}, &options};
+  } payload{{}, {}, {}, &options};
   po.callbacks.payload = &payload;
   po.callbacks.credentials = agent_credentials;
+  po.callbacks.sideband_progress = [](const char* str, int len, void* data) {
+    auto& text = static_cast<Payload*>(data)->remote;
+    if (text.size() < 65536) text.append(str, size_t(len));
+    return 0;
+  };
   po.callbacks.push_update_reference = [](const char* ref, const char* status, void* data) {
     if (status) static_cast<Payload*>(data)->rejected = fmt::format("{}: {}", ref, status);
     return 0;
@@ -374,8 +380,18 @@ Status push_branch(const std::string& git_dir, const std::string& url, const std
   if (rc == GIT_ENONFASTFORWARD)
     return Error(Code::not_fast_forward, "'{}' has moved on: fetch, merge and push again", url);
   XMAP_GIT(rc, fmt::format("unable to push to '{}'", url));
-  if (!payload.rejected.empty())
-    return Error(Code::not_fast_forward, "'{}' refused the push ({})", url, payload.rejected);
+  if (!payload.rejected.empty()) {
+    // The peer's own words, as git shows them: "remote: " before each line.
+    std::string said;
+    size_t start = 0;
+    std::string& t = payload.remote;
+    for (size_t i = 0; i <= t.size(); ++i) {
+      if (i < t.size() && t[i] != '\n' && t[i] != '\r') continue;
+      if (i > start) said += "\nremote: " + t.substr(start, i - start);
+      start = i + 1;
+    }
+    return Error(Code::not_fast_forward, "'{}' refused the push ({}){}", url, payload.rejected, said);
+  }
   return Status::Ok();
 }
 

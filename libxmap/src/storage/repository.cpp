@@ -21,6 +21,7 @@ struct Repository::Impl {
   std::string branch;  // empty: HEAD's
   bool durable = true;
   std::optional<WriterLock> writer;
+  CommitSigner signer;
 };
 
 namespace {
@@ -32,19 +33,37 @@ std::string format_signature(const Signature& s) {
   return fmt::format("{} <{}> {} {}{:02}{:02}", s.name, s.email, s.time, sign, off / 60, off % 60);
 }
 
-std::string commit_object(const Oid& tree, std::span<const Oid> parents, const Signature& author,
-                          const Signature& committer, std::string_view message) {
+std::string commit_header(const Oid& tree, std::span<const Oid> parents, const Signature& author,
+                          const Signature& committer) {
   std::string out = fmt::format("tree {}\n", tree.hex());
   for (const Oid& p : parents) out += fmt::format("parent {}\n", p.hex());
-  out += fmt::format("author {}\ncommitter {}\n\n", format_signature(author), format_signature(committer));
-  out += message;
+  out += fmt::format("author {}\ncommitter {}\n", format_signature(author), format_signature(committer));
   return out;
+}
+
+// The commit as git writes it; with `signer`, signed as git signs: the signature of the object
+// without it goes in a gpgsig header after the committer, its lines continued by a space.
+Result<std::string> commit_object(const Oid& tree, std::span<const Oid> parents, const Signature& author,
+                                  const Signature& committer, std::string_view message,
+                                  const CommitSigner& signer = nullptr) {
+  std::string header = commit_header(tree, parents, author, committer);
+  std::string body = "\n" + std::string(message);
+  if (!signer) return header + body;
+  XMAP_ASSIGN(std::string sig, signer(header + body));
+  while (!sig.empty() && sig.back() == '\n') sig.pop_back();
+  if (sig.empty()) return Error(Code::io, "the commit signer returned no signature");
+  std::string folded;
+  for (char c : sig) {
+    folded += c;
+    if (c == '\n') folded += ' ';
+  }
+  return header + "gpgsig " + folded + "\n" + body;
 }
 
 class PackBatch final : public WriteBatch {
  public:
-  PackBatch(git_repository* repo, const Format& format, std::string pack_dir, bool durable)
-      : repo_(repo), format_(format), pack_(std::move(pack_dir), durable, [this](const Oid& id) {
+  PackBatch(git_repository* repo, const Format& format, std::string pack_dir, bool durable, CommitSigner signer)
+      : repo_(repo), format_(format), signer_(std::move(signer)), pack_(std::move(pack_dir), durable, [this](const Oid& id) {
           git_oid g = git::to_git(id);
           // Without the refresh a miss costs a lookup, not a rescan of objects/pack.
           return odb_ && git_odb_exists_ext(odb_.get(), &g, GIT_ODB_LOOKUP_NO_REFRESH) == 1;
@@ -71,9 +90,10 @@ class PackBatch final : public WriteBatch {
     return add_only_merge_tree(repo_, pack_, format_, base, ours, theirs, summary);
   }
 
-  Oid add_commit(const Oid& tree, std::span<const Oid> parents, const Signature& author,
-                 const Signature& committer, std::string_view message) override {
-    return pack_.add(ObjectType::commit, commit_object(tree, parents, author, committer, message));
+  Result<Oid> add_commit(const Oid& tree, std::span<const Oid> parents, const Signature& author,
+                         const Signature& committer, std::string_view message) override {
+    XMAP_ASSIGN(std::string object, commit_object(tree, parents, author, committer, message, signer_));
+    return pack_.add(ObjectType::commit, object);
   }
 
   Status flush() override {
@@ -87,6 +107,7 @@ class PackBatch final : public WriteBatch {
  private:
   git_repository* repo_;
   Format format_;
+  CommitSigner signer_;
   git::OdbPtr odb_;
   PackWriter pack_;
 };
@@ -155,7 +176,8 @@ Result<Repository> Repository::init(const std::string& path, const InitOptions& 
       {"summary", 0100644, pack.add(ObjectType::blob, Summary{}.serialize())}};
   if (vocabulary) root.push_back({"vocabulary", 0100644, *vocabulary});
   Oid tree = pack.add(ObjectType::tree, serialize_tree(root));
-  Oid commit = pack.add(ObjectType::commit, commit_object(tree, {}, kRootSignature, kRootSignature, "init\n"));
+  // Never signed: every repository of a format starts from this same commit.
+  Oid commit = pack.add(ObjectType::commit, *commit_object(tree, {}, kRootSignature, kRootSignature, "init\n"));
   XMAP_TRY(pack.finish());
   git_reference* ref = nullptr;
   git_oid g = git::to_git(commit);
@@ -382,6 +404,43 @@ Result<std::vector<Repository::TreeItem>> Repository::list_tree(const Oid& tree)
   return out;
 }
 
+void Repository::set_commit_signer(CommitSigner signer) { impl_->signer = std::move(signer); }
+
+Result<std::optional<CommitSignature>> Repository::commit_signature(const Oid& commit) const {
+  git_buf sig = GIT_BUF_INIT_CONST(nullptr, 0), data = GIT_BUF_INIT_CONST(nullptr, 0);
+  git_oid g = git::to_git(commit);
+  int rc = git_commit_extract_signature(&sig, &data, impl_->repo.get(), &g, nullptr);
+  if (rc == GIT_ENOTFOUND) {
+    git_error_clear();
+    // Also when the commit does not exist: tell the two apart.
+    XMAP_TRY(read_commit(commit).status());
+    return std::optional<CommitSignature>();
+  }
+  XMAP_GIT(rc, fmt::format("unable to read the signature of {}", commit.hex()));
+  CommitSignature out{std::string(sig.ptr, sig.size), std::string(data.ptr, data.size)};
+  git_buf_dispose(&sig);
+  git_buf_dispose(&data);
+  return std::optional<CommitSignature>(std::move(out));
+}
+
+Result<std::vector<Oid>> Repository::commits_between(const Oid& tip, const std::optional<Oid>& hide) const {
+  git_revwalk* raw = nullptr;
+  XMAP_GIT(git_revwalk_new(&raw, impl_->repo.get()), "unable to walk history");
+  std::unique_ptr<git_revwalk, void (*)(git_revwalk*)> walk(raw, git_revwalk_free);
+  git_oid t = git::to_git(tip);
+  XMAP_GIT(git_revwalk_push(raw, &t), fmt::format("unable to walk from {}", tip.hex()));
+  if (hide) {
+    git_oid h = git::to_git(*hide);
+    XMAP_GIT(git_revwalk_hide(raw, &h), fmt::format("unable to walk from {}", hide->hex()));
+  }
+  std::vector<Oid> out;
+  git_oid next;
+  int rc;
+  while ((rc = git_revwalk_next(&next, raw)) == 0) out.push_back(git::from_git(next));
+  if (rc != GIT_ITEROVER) XMAP_GIT(rc, "unable to walk history");
+  return out;
+}
+
 Status Repository::lock_writers(std::chrono::milliseconds timeout, std::vector<std::string>* removed) {
   if (impl_->writer) return Status::Ok();
   XMAP_ASSIGN(WriterLock lock, WriterLock::acquire(impl_->git_dir, timeout, removed));
@@ -391,7 +450,7 @@ Status Repository::lock_writers(std::chrono::milliseconds timeout, std::vector<s
 
 std::unique_ptr<WriteBatch> Repository::begin_write() {
   return std::make_unique<PackBatch>(impl_->repo.get(), impl_->format, impl_->git_dir + "objects/pack",
-                                     impl_->durable);
+                                     impl_->durable, impl_->signer);
 }
 
 Status Repository::update_head(const Oid& expected, const Oid& target, std::string_view reflog_message) {
@@ -482,6 +541,17 @@ std::string Repository::config_string(const std::string& key) const {
   const char* v = nullptr;
   if (git_config_get_string(&v, cfg, key.c_str()) < 0 || !v) return {};
   return v;
+}
+
+Status Repository::set_config(const std::string& key, const std::string& value) {
+  git_config* raw = nullptr;
+  XMAP_GIT(git_repository_config(&raw, impl_->repo.get()), "unable to open the configuration");
+  git::ConfigPtr config(raw);
+  git_config* local = nullptr;
+  XMAP_GIT(git_config_open_level(&local, raw, GIT_CONFIG_LEVEL_LOCAL), "unable to open the configuration");
+  git::ConfigPtr l(local);
+  XMAP_GIT(git_config_set_string(local, key.c_str(), value.c_str()), fmt::format("unable to set {}", key));
+  return Status::Ok();
 }
 
 }  // namespace xmap

@@ -27,6 +27,9 @@ struct FetchOptions {
   // then appears among branches() by its name without "refs/" ("xmap/products/BROAD%2F03").
   // Refs the peer does not have are not fetched (Code::not_found when it has none of them).
   std::vector<std::string> refs;
+  // Called for every new commit, in the quarantine's view, after xmap's own checks and before
+  // anything is accepted (fetch_verified): e.g. its signature. A failure refuses the fetch.
+  std::function<Status(const Repository& view, const Oid& commit)> check_commit;
 };
 
 // A fetch whose objects sit in a scratch repository beside the real one (its object store

@@ -114,8 +114,10 @@ class WriteBatch {
   // hold or both sides added under one name. Γ∪'s fast path (merge.h).
   virtual Result<std::optional<Oid>> add_only_merge(const Oid& base, const Oid& ours, const Oid& theirs,
                                                      const Summary& summary) = 0;
-  virtual Oid add_commit(const Oid& tree, std::span<const Oid> parents, const Signature& author,
-                         const Signature& committer, std::string_view message) = 0;
+  // Signed when the repository has a commit signer (Repository::set_commit_signer); fails only
+  // when signing does.
+  virtual Result<Oid> add_commit(const Oid& tree, std::span<const Oid> parents, const Signature& author,
+                                 const Signature& committer, std::string_view message) = 0;
   // Writes the pack and its index, fsyncs both and the directory, makes them visible.
   virtual Status flush() = 0;
 };
@@ -126,6 +128,15 @@ struct RawChange {
   EntryKind kind;
   Uuid id;
   std::optional<Oid> old_blob, new_blob;
+};
+
+// Signs a commit as git's gpg.format=ssh does: gets the commit object without its signature,
+// returns the armored signature, which goes in the object's gpgsig header.
+using CommitSigner = std::function<Result<std::string>(std::string_view payload)>;
+
+// A commit's signature and the bytes it signs (the object without its gpgsig header).
+struct CommitSignature {
+  std::string signature, signed_data;
 };
 
 class Repository {
@@ -194,6 +205,13 @@ class Repository {
   };
   Result<std::vector<TreeItem>> list_tree(const Oid& tree) const;
 
+  // Every commit this object writes from now on is signed by `signer` (empty: unsigned).
+  void set_commit_signer(CommitSigner signer);
+  // The gpgsig of a commit, nullopt when it is unsigned.
+  Result<std::optional<CommitSignature>> commit_signature(const Oid& commit) const;
+  // The commits reachable from `tip` and not from `hide`, newest first.
+  Result<std::vector<Oid>> commits_between(const Oid& tip, const std::optional<Oid>& hide) const;
+
   // Takes this repository's writer lock (WriterLock) for as long as this object lives, waiting
   // up to `timeout` for another process to release it. Lock files left by a writer that was
   // killed are removed; their paths are appended to `removed`.
@@ -219,6 +237,8 @@ class Repository {
 
   // Repository configuration (git config), empty when unset.
   std::string config_string(const std::string& key) const;
+  // Sets `key` in the repository's own configuration file (git config --local).
+  Status set_config(const std::string& key, const std::string& value);
 
   struct Impl;
 
