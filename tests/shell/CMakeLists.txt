@@ -26,6 +26,7 @@ set(XMAP_SHELL_TESTS
   t3100-concurrent
   t3200-io-faults
   t3300-signed
+  t3400-malicious
 )
 foreach(t ${XMAP_SHELL_TESTS})
   add_test(NAME shell/${t} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${t}.sh)

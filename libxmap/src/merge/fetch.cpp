@@ -10,11 +10,16 @@ namespace {
 Result<FetchReport> verify_and_accept(Quarantine& q, const Format* format, const std::string& remote,
                                       const FetchOptions& options) {
   FetchReport report;
-  auto view = q.open_view();
-  if (!view.ok())
-    return Error(Code::invalid, "the peer holds no xmap map ({})", view.status().message());
-  const Format& want = format ? *format : view->format();
   XMAP_ASSIGN(std::vector<Oid> commits, q.new_commits());
+  auto view = q.open_view();
+  if (!view.ok()) {
+    // A map we hold whose newest commit carries a state that cannot even be opened.
+    if (format && !commits.empty() && view.status().code() == Code::not_repository)
+      return Error(Code::invalid, "refusing commit {}: its state is no xmap state ({})", commits.back().short_hex(),
+                   view.status().message());
+    return Error(Code::invalid, "the peer holds no xmap map ({})", view.status().message());
+  }
+  const Format& want = format ? *format : view->format();
   std::unordered_set<std::string> verified;
   std::function<bool(const Oid&)> trusted = [&](const Oid& id) { return q.known(id); };
   for (const Oid& c : commits) XMAP_TRY(verify_commit(*view, c, want, trusted, verified));

@@ -122,8 +122,10 @@ Result<Format> read_format(git_repository* repo, const Oid& tree) {
     git_oid g = git::to_git(e.id);
     XMAP_GIT(git_blob_lookup(&raw, repo, &g), "unable to read the format file");
     git::BlobPtr blob(raw);
-    return Format::parse(std::string_view(static_cast<const char*>(git_blob_rawcontent(raw)),
-                                          size_t(git_blob_rawsize(raw))));
+    auto f = Format::parse(std::string_view(static_cast<const char*>(git_blob_rawcontent(raw)),
+                                            size_t(git_blob_rawsize(raw))));
+    if (!f.ok()) return f.status().with_context(fmt::format("'format' ({}): ", e.id.short_hex()));
+    return f;
   }
   return Error(Code::corruption, "state {} has no format file", tree.hex());
 }
