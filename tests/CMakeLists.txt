@@ -8,6 +8,7 @@ target_link_libraries(xmap_faultinject PRIVATE ${CMAKE_DL_LIBS})
 set_target_properties(xmap_faultinject PROPERTIES PREFIX "")
 
 add_subdirectory(unit)
+add_subdirectory(fuzz)
 add_subdirectory(shell)
 add_subdirectory(bench)
 

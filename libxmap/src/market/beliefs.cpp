@@ -174,7 +174,8 @@ Status check_object(const json& j, std::string_view path, std::initializer_list<
   if (!j.is_object()) return bad(path, "is not an object");
   for (const char* k : keys)
     if (!j.contains(k)) return bad(fmt::format("{}.{}", path, k), "is missing");
-  for (const auto& [k, v] : j.items()) {
+  for (const auto& item : j.items()) {
+    const std::string& k = item.key();  // (clang 14 cannot capture a structured binding)
     if (std::none_of(keys.begin(), keys.end(), [&](const char* want) { return k == want; }))
       return bad(fmt::format("{}.{}", path, k), "is not a known field");
   }
