@@ -74,31 +74,34 @@ test_expect_success 'an unsigned patch is refused by fetch and pull, naming the 
 	! test -e robot2.xmap/FETCH_HEAD.new
 '
 
-test_expect_success 'a patch signed by a key not on the list is refused' '
-	rm -rf mallory2.xmap && xmap clone -q robot2.xmap mallory2.xmap &&
-	git -C mallory2.xmap config xmap.agent mallory &&
-	signing mallory2.xmap mallory &&
-	make_nodes 1 d0000000 --agent=mallory >m2.jsonl &&
-	xmap -C mallory2.xmap record --nodes "$TRASH/m2.jsonl" >/dev/null &&
-	git -C mallory2.xmap cat-file commit HEAD | grep -q "^gpgsig " &&
-	bad=$(git -C mallory2.xmap rev-parse --short=12 HEAD) &&
+# refused_pull PEER WHY: robot2 refuses to pull PEER's newest commit, saying WHY; nothing changes.
+refused_pull() {
+	bad=$(git -C $1 rev-parse --short=12 HEAD) &&
 	repo_snapshot robot2.xmap before &&
-	test_must_fail --code=1 xmap -C robot2.xmap pull -q "$TRASH/mallory2.xmap" 2>err &&
-	grep "^error: refusing commit $bad: not signed by an allowed signer of .mallory." err &&
+	test_must_fail --code=1 xmap -C robot2.xmap pull -q "$TRASH/$1" 2>err &&
+	grep "^error: refusing commit $bad: $2" err &&
 	test_repo_unchanged robot2.xmap before
+}
+
+# signed_clone NAME AGENT KEY: a clone of robot2 recording as AGENT, signing with KEY, with one
+# patch of its own.
+signed_clone() {
+	rm -rf $1 && xmap clone -q robot2.xmap $1 &&
+	git -C $1 config xmap.agent $2 &&
+	signing $1 $3 &&
+	make_nodes 1 "$4" --agent=$2 >$1.jsonl &&
+	xmap -C $1 record --nodes "$TRASH/$1.jsonl" >/dev/null &&
+	git -C $1 cat-file commit HEAD | grep -q "^gpgsig "
+}
+
+test_expect_success 'a patch signed by a key not on the list is refused' '
+	signed_clone mallory2.xmap mallory mallory d0000000 &&
+	refused_pull mallory2.xmap "not signed by an allowed signer of .mallory."
 '
 
 test_expect_success 'a robot that signs in the name of another is refused' '
-	rm -rf forger.xmap && xmap clone -q robot2.xmap forger.xmap &&
-	git -C forger.xmap config xmap.agent robot1 &&
-	signing forger.xmap robot2 &&
-	make_nodes 1 d1000000 --agent=robot1 >forged.jsonl &&
-	xmap -C forger.xmap record --nodes "$TRASH/forged.jsonl" >/dev/null &&
-	bad=$(git -C forger.xmap rev-parse --short=12 HEAD) &&
-	repo_snapshot robot2.xmap before &&
-	test_must_fail --code=1 xmap -C robot2.xmap pull -q "$TRASH/forger.xmap" 2>err &&
-	grep "^error: refusing commit $bad: not signed by an allowed signer of .robot1." err &&
-	test_repo_unchanged robot2.xmap before
+	signed_clone forger.xmap robot1 robot2 d1000000 &&
+	refused_pull forger.xmap "not signed by an allowed signer of .robot1."
 '
 
 test_expect_success 'merge refuses what plain git fetched unchecked; fsck names the bad signature' '

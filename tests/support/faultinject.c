@@ -103,22 +103,22 @@ ssize_t write(int fd, const void* buf, size_t count) {
   return n;
 }
 
-ssize_t pwrite(int fd, const void* buf, size_t count, off_t off) {
-  if (!in_scope(fd)) return real_pwrite(fd, buf, count, off);
+static ssize_t guarded_pwrite(ssize_t (*real)(int, const void*, size_t, off_t), int fd, const void* buf,
+                              size_t count, off_t off) {
+  if (!in_scope(fd)) return real(fd, buf, count, off);
   ssize_t ok = allowed(count);
   if (ok < 0) return -1;
-  ssize_t n = real_pwrite(fd, buf, (size_t)ok, off);
+  ssize_t n = real(fd, buf, (size_t)ok, off);
   consumed(n);
   return n;
 }
 
+ssize_t pwrite(int fd, const void* buf, size_t count, off_t off) {
+  return guarded_pwrite(real_pwrite, fd, buf, count, off);
+}
+
 ssize_t pwrite64(int fd, const void* buf, size_t count, off_t off) {
-  if (!in_scope(fd)) return real_pwrite64(fd, buf, count, off);
-  ssize_t ok = allowed(count);
-  if (ok < 0) return -1;
-  ssize_t n = real_pwrite64(fd, buf, (size_t)ok, off);
-  consumed(n);
-  return n;
+  return guarded_pwrite(real_pwrite64, fd, buf, count, off);
 }
 
 ssize_t writev(int fd, const struct iovec* iov, int iovcnt) {
