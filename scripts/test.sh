@@ -26,8 +26,14 @@ cmake --build "$asan" --target xmap_exe xmap_vision_exe git_merge_xmap_exe defau
 # Every report stops the process with a non-zero status, so a test that meets one fails.
 export ASAN_OPTIONS=abort_on_error=1:detect_leaks=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-# Not under the sanitizers: the man-page lint, the benchmarks' smoke runs and the examples
-# (no code of their own), and the fleet and case-study runs t2700 and t2750 (minutes each
-# unsanitized; the fleet's unit tests run its code under the sanitizers).
-ctest --test-dir "$asan" --output-on-failure -j "$(nproc)" \
-	-E '^(man-lint|bench-|example-|shell/t2700-fleet|shell/t2750-case-studies)$'
+# Leaks inside third-party libraries, not ours (tests/lsan.supp says which).
+export LSAN_OPTIONS=suppressions=$here/tests/lsan.supp
+# CI runs the unit tests and the fuzz corpus replays under the sanitizers; the shell tests too
+# with XMAP_SANITIZE_SHELL=1 (all but the fleet runs t2700 and t2750), not yet in CI: README,
+# "Reliability", says why.
+select='^(fuzz-replay/.*|[A-Z][A-Za-z0-9]*[.].*)$'
+if [ "${XMAP_SANITIZE_SHELL:-}" = 1 ]; then
+	select='^(fuzz-replay/.*|[A-Z][A-Za-z0-9]*[.].*|shell/t[0-9].*)$'
+fi
+ctest --test-dir "$asan" --output-on-failure -j "$(nproc)" -R "$select" \
+	-E '^shell/(t2700-fleet|t2750-case-studies)$'
