@@ -27,7 +27,7 @@ struct Signer {
 
 // The allowed signers file: configured, else $GIT_DIR/allowed_signers.
 std::string signers_path(const Repository& repo) {
-  std::string f = repo.config_string("gpg.ssh.allowedSignersFile");
+  std::string f = allowed_signers_file(repo);
   return f.empty() ? repo.git_dir() + "allowed_signers" : f;
 }
 

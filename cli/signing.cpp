@@ -77,14 +77,11 @@ std::string read_file(const std::string& path) {
   return ss.str();
 }
 
-std::string allowed_signers_file(const Repository& repo) {
-  std::string f = repo.config_string("gpg.ssh.allowedSignersFile");
-  if (f.empty()) return f;
-  if (f.rfind("~/", 0) == 0) {
-    const char* home = std::getenv("HOME");
-    if (home) f = std::string(home) + f.substr(1);
-  }
-  return f;
+// A path from git's configuration, with a leading ~/ taken as $HOME, as git does.
+std::string expand_home(std::string path) {
+  const char* home = std::getenv("HOME");
+  if (home && path.rfind("~/", 0) == 0) path = std::string(home) + path.substr(1);
+  return path;
 }
 
 // The canonical root commit every repository of a format starts from: nobody signs it.
@@ -93,6 +90,10 @@ bool is_canonical_root(const CommitInfo& c) {
 }
 
 }  // namespace
+
+std::string allowed_signers_file(const Repository& repo) {
+  return expand_home(repo.config_string("gpg.ssh.allowedSignersFile"));
+}
 
 Status configure_signer(Context& ctx, Repository& repo) {
   (void)ctx;
@@ -105,10 +106,7 @@ Status configure_signer(Context& ctx, Repository& repo) {
   if (key.empty()) return Error(Code::invalid, "commit.gpgSign is set, but user.signingKey names no key");
   if (key.rfind("key::", 0) == 0)
     return Error(Code::invalid, "user.signingKey: give a key file, not a literal key (key::...)");
-  if (key.rfind("~/", 0) == 0) {
-    const char* home = std::getenv("HOME");
-    if (home) key = std::string(home) + key.substr(1);
-  }
+  key = expand_home(key);
   std::error_code ec;
   if (!fs::exists(key, ec)) return Error(Code::invalid, "user.signingKey: no key file '{}'", key);
   XMAP_ASSIGN(std::string program, ssh_keygen(repo));

@@ -23,6 +23,9 @@ namespace xmap::cli {
 // configuration asks for signing that xmap cannot do (another gpg.format, no user.signingKey).
 Status configure_signer(Context& ctx, Repository& repo);
 
+// The allowed signers file gpg.ssh.allowedSignersFile names (~/ expanded), empty when unset.
+std::string allowed_signers_file(const Repository& repo);
+
 // What a repository that requires signed patches checks of a commit; nullptr when it does not.
 using CommitCheck = std::function<Status(const Repository& view, const Oid& commit)>;
 Result<CommitCheck> signature_check(Context& ctx, const Repository& repo);
