@@ -43,6 +43,10 @@ target_include_directories(xmap_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE $
 target_compile_definitions(xmap_cli PUBLIC XMAP_VERSION="${PROJECT_VERSION}")
 target_link_libraries(xmap_cli PUBLIC xmap_net xmap_market xmap_vision xmap_merge xmap_storage xmap_model xmap_base CLI11::CLI11
   nlohmann_json::nlohmann_json PRIVATE xmap_warnings)
+# Every command includes CLI11 and nlohmann/json, and instantiating their templates, not parsing
+# them, is most of a command's compile time (a precompiled header saved 15%). Eight commands to
+# a translation unit instantiate them once: the library builds in a third of the CPU time.
+set_target_properties(xmap_cli PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
 
 # The commands that see: frames from files and videos, the street world (vision.h says why they
 # live in an executable of their own).
@@ -54,6 +58,7 @@ add_library(xmap_cli_vision STATIC
   record_frames.cpp
   cmd_fleet.cpp)
 target_link_libraries(xmap_cli_vision PUBLIC xmap_cli xmap_vision_io xmap_world xmap_fleet PRIVATE xmap_warnings)
+set_target_properties(xmap_cli_vision PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
 
 add_executable(xmap_exe main.cpp)
 set_target_properties(xmap_exe PROPERTIES OUTPUT_NAME xmap RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

@@ -27,7 +27,7 @@ int run_init(Context& ctx, const InitArgs& a) {
     if (vpath == "default") {
       XMAP_ASSIGN_OR_REPORT(vpath, default_vocabulary_path(ctx));
     }
-    XMAP_ASSIGN_OR_REPORT(opts.vocabulary, read_file(vpath, size_t{64} << 20));
+    XMAP_ASSIGN_OR_REPORT(opts.vocabulary, read_file(vpath, kMaxVocabularyBytes));
     auto v = vision::Vocabulary::parse(opts.vocabulary);
     if (!v.ok()) return report(ctx, v.status().with_context(fmt::format("{}: ", vpath)));
     vision::FeatureParams fp;

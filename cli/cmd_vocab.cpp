@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "common.h"
+#include "vision.h"
 #include "xmap/hex.h"
 #include "xmap/vision/features.h"
 #include "xmap/vision/frames.h"
@@ -70,15 +71,6 @@ Status write_atomically(const std::string& path, std::string_view bytes) {
     return Error(Code::io, "unable to write '{}': {}", path, std::strerror(err));
   }
   return Status::Ok();
-}
-
-Result<std::string> read_file(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  if (!f) return Error(Code::invalid, "unable to open '{}'", path);
-  std::ostringstream s;
-  s << f.rdbuf();
-  if (f.bad()) return Error(Code::invalid, "unable to read '{}'", path);
-  return std::move(s).str();
 }
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
@@ -143,7 +135,7 @@ int run_train(Context& ctx, const TrainArgs& a) {
 }
 
 int run_show(Context& ctx, const ShowArgs& a) {
-  XMAP_ASSIGN_OR_REPORT(std::string bytes, read_file(a.file));
+  XMAP_ASSIGN_OR_REPORT(std::string bytes, read_file(a.file, kMaxVocabularyBytes));
   auto voc = vision::Vocabulary::parse(bytes);
   if (!voc.ok()) return report(ctx, voc.status().with_context(a.file + ": "));
   std::string oid = blob_oid(bytes);

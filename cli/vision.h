@@ -21,6 +21,9 @@ namespace xmap::cli {
 Result<std::string> default_vocabulary_path(Context& ctx);
 Result<std::string> read_file(const std::string& path, size_t limit);
 
+// The largest vocabulary file read: the default one is about half a megabyte.
+inline constexpr size_t kMaxVocabularyBytes = size_t{64} << 20;
+
 // The repository's vocabulary; Code::invalid when its format names none.
 Result<std::shared_ptr<const vision::Vocabulary>> repo_vocabulary(const Repository& repo);
 Result<vision::FeatureParams> repo_features(const Repository& repo);

@@ -34,6 +34,7 @@ add_library(xmap_storage STATIC
   src/storage/writer_lock.cpp)
 target_link_libraries(xmap_storage PUBLIC xmap_model
   PRIVATE xmap_warnings PkgConfig::LIBGIT2 ZLIB::ZLIB)
+set_target_properties(xmap_storage PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 6)
 
 add_library(xmap_merge STATIC
   src/merge/diff.cpp
