@@ -2,8 +2,8 @@
 # Builds xmap and runs the whole test suite (unit, shell end-to-end, man-page lint, fuzz corpus
 # replay, benchmark smoke runs); then builds it again with AddressSanitizer and
 # UndefinedBehaviorSanitizer and runs the unit and shell tests under them (README,
-# "Reliability", says which and why). Installs the Debian packages it needs first. CI runs
-# exactly this. XMAP_SKIP_SANITIZERS=1 skips the second build.
+# "Reliability"). Installs the Debian packages it needs first. CI runs exactly this.
+# XMAP_SKIP_SANITIZERS=1 skips the second build.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 sh "$here/scripts/install-deps.sh"
@@ -17,8 +17,11 @@ if [ "${XMAP_SKIP_SANITIZERS:-}" = 1 ]; then
 	exit 0
 fi
 asan=${XMAP_ASAN_BUILD_DIR:-$here/build-asan}
+# -O1 and line tables only, as the asan preset: the sanitizers' checks make -O2 take twice as
+# long to compile, and a report needs file and line, not variables.
 cmake -S "$here" -B "$asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DXMAP_WERROR=ON \
-	-DXMAP_ASAN=ON -DXMAP_UBSAN=ON
+	-DXMAP_ASAN=ON -DXMAP_UBSAN=ON \
+	-DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG"
 # What the unit and shell tests run (not the benchmarks).
 cmake --build "$asan" --target xmap_exe xmap_vision_exe git_merge_xmap_exe default_vocabulary \
 	xmap_unit_tests xmap_market_tests xmap_fleet_tests xmap_net_tests xmap_vision_tests xmap_faultinject \
@@ -28,12 +31,7 @@ export ASAN_OPTIONS=abort_on_error=1:detect_leaks=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 # Leaks inside third-party libraries, not ours (tests/lsan.supp says which).
 export LSAN_OPTIONS=suppressions=$here/tests/lsan.supp
-# CI runs the unit tests and the fuzz corpus replays under the sanitizers; the shell tests too
-# with XMAP_SANITIZE_SHELL=1 (all but the fleet runs t2700 and t2750), not yet in CI: README,
-# "Reliability", says why.
-select='^(fuzz-replay/.*|[A-Z][A-Za-z0-9]*[.].*)$'
-if [ "${XMAP_SANITIZE_SHELL:-}" = 1 ]; then
-	select='^(fuzz-replay/.*|[A-Z][A-Za-z0-9]*[.].*|shell/t[0-9].*)$'
-fi
-ctest --test-dir "$asan" --output-on-failure -j "$(nproc)" -R "$select" \
-	-E '^shell/(t2700-fleet|t2750-case-studies)$'
+# Under the sanitizers: the unit tests, the fuzz corpus replays and every shell test; not the
+# two examples and the benchmarks' smoke runs, whose commands the shell tests run too.
+ctest --test-dir "$asan" --output-on-failure -j "$(nproc)" \
+	-R '^(fuzz-replay/.*|[A-Z][A-Za-z0-9]*[.].*|shell/t[0-9].*)$'
