@@ -32,8 +32,10 @@ bool informative(uint32_t w) {
 }
 
 // The hot loops are built twice, with and without the POPCNT instruction (baseline x86-64 has
-// none and GCC then calls a library routine); the loader picks one for the CPU.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+// none and GCC then calls a library routine); the loader picks one for the CPU. Not under
+// ThreadSanitizer: the loader runs the clones' resolver, instrumented, before the sanitizer's
+// runtime is up, and every program then dies at start.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_THREAD__)
 #define XMAP_POPCNT_CLONES __attribute__((target_clones("popcnt", "default")))
 #else
 #define XMAP_POPCNT_CLONES
