@@ -17,11 +17,9 @@ if [ "${XMAP_SKIP_SANITIZERS:-}" = 1 ]; then
 	exit 0
 fi
 asan=${XMAP_ASAN_BUILD_DIR:-$here/build-asan}
-# -O1 and line tables only, as the asan preset: the sanitizers' checks make -O2 take twice as
-# long to compile, and a report needs file and line, not variables.
-cmake -S "$here" -B "$asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DXMAP_WERROR=ON \
-	-DXMAP_ASAN=ON -DXMAP_UBSAN=ON \
-	-DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG"
+# The asan preset: -O1 and line tables only, since the sanitizers' checks make -O2 take twice
+# as long to compile, and a report needs file and line, not variables.
+cmake -S "$here" --preset asan -B "$asan"
 # What the unit and shell tests run (not the benchmarks).
 cmake --build "$asan" --target xmap_exe xmap_vision_exe git_merge_xmap_exe default_vocabulary \
 	xmap_unit_tests xmap_market_tests xmap_fleet_tests xmap_net_tests xmap_vision_tests xmap_faultinject \
