@@ -65,7 +65,7 @@ struct FleetArgs {
   unsigned jobs = 0;
   bool force = false;
   // robot
-  std::string board, name;
+  std::string board, name, run;
 };
 
 // ---- processes -----------------------------------------------------------------------------
@@ -348,11 +348,13 @@ int run_robot(Context& ctx, const FleetArgs& a) {
   limits.read_timeout = limits.write_timeout = std::chrono::milliseconds(60000);
   limits.max_response_bytes = 64 << 20;
   net::Client board(b.host, b.port, limits);
+  // Every request names the run, so that a robot left over from another run (on a host the
+  // coordinator reaches only through its launch command) is refused rather than joining this one.
   auto fail = [&](const Status& s) {
-    (void)post(board, kPathFail, {{"robot", a.name}, {"error", s.message()}});
+    (void)post(board, kPathFail, {{"robot", a.name}, {"run", a.run}, {"error", s.message()}});
     return report(ctx, s);
   };
-  auto joined = post_until(board, kPathJoin, {{"robot", a.name}}, "ready");
+  auto joined = post_until(board, kPathJoin, {{"robot", a.name}, {"run", a.run}}, "ready");
   if (!joined.ok()) return report(ctx, joined.status());
   const json plan = (*joined)["plan"];
   const std::string repo_dir = plan.at("repo").get<std::string>();
@@ -375,7 +377,7 @@ int run_robot(Context& ctx, const FleetArgs& a) {
     auto s = start_serving(plan, log_dir);
     if (!s.ok()) return fail(s.status());
     serving = std::move(s).value();
-    auto all = post_until(board, kPathPeers, {{"robot", a.name}, {"market", serving.address}}, "ready");
+    auto all = post_until(board, kPathPeers, {{"robot", a.name}, {"run", a.run}, {"market", serving.address}}, "ready");
     if (!all.ok()) {
       stop_serving(serving);
       return fail(all.status());
@@ -384,7 +386,7 @@ int run_robot(Context& ctx, const FleetArgs& a) {
       if (robot != a.name) peers.push_back(address.get<std::string>());
   }
   auto step = [&](fleet::State s, size_t k, const std::function<Result<json>()>& body) -> Status {
-    json id = {{"robot", a.name}, {"state", fleet::state_name(s)}, {"semaphore", k}};
+    json id = {{"robot", a.name}, {"run", a.run}, {"state", fleet::state_name(s)}, {"semaphore", k}};
     XMAP_TRY(post_until(board, kPathEnter, id, "go").status());
     XMAP_ASSIGN(json r, body());
     json e = id;
@@ -443,11 +445,11 @@ int run_robot(Context& ctx, const FleetArgs& a) {
     }
   }
   // The last round's serving is complete once every robot has left its trading.
-  auto fin = post_until(board, kPathFinal, {{"robot", a.name}}, "go");
+  auto fin = post_until(board, kPathFinal, {{"robot", a.name}, {"run", a.run}}, "go");
   json served = served_delta();
   stop_serving(serving);
   if (!fin.ok()) return report(ctx, fin.status());
-  (void)post(board, kPathFinal, {{"robot", a.name}, {"served", served}});
+  (void)post(board, kPathFinal, {{"robot", a.name}, {"run", a.run}, {"served", served}});
   return kExitOk;
 }
 
@@ -455,6 +457,7 @@ int run_robot(Context& ctx, const FleetArgs& a) {
 
 // What the board holds for one run (one trial of one arm).
 struct RunBoard {
+  std::string id;  // "trial-T/ARM": the --run its robots are started with
   std::mutex mu;
   std::unique_ptr<fleet::Board> board;
   std::map<std::string, json> plans;
@@ -483,18 +486,28 @@ struct Runs {
 
 void install_board(net::Server& server, const std::shared_ptr<Runs>& runs) {
   auto parse = [](const net::Request& r) -> Result<json> { return net::parse_json(r.body); };
-  server.handle("POST", kPathJoin, 1 << 20, [runs, parse](const net::Request& r) -> Result<net::Reply> {
+  // The current run's board, or the reason a request is not for it.
+  auto board_of = [runs](const json& j) -> std::pair<std::shared_ptr<RunBoard>, std::string> {
+    auto rb = runs->get();
+    std::string run = j.value("run", "");
+    if (run != rb->id)
+      return {nullptr, fmt::format("the board is running '{}', not '{}' (a robot of another run?)", rb->id, run)};
+    return {rb, ""};
+  };
+  server.handle("POST", kPathJoin, 1 << 20, [board_of, parse](const net::Request& r) -> Result<net::Reply> {
     XMAP_ASSIGN(json j, parse(r));
-    auto rb_ptr = runs->get();
+    auto [rb_ptr, wrong] = board_of(j);
+    if (!rb_ptr) return board_reply({{"error", wrong}});
     RunBoard& rb = *rb_ptr;
     std::lock_guard lock(rb.mu);
     auto it = rb.plans.find(j.value("robot", ""));
     if (it == rb.plans.end()) return board_reply({{"error", "no such robot in this run"}});
     return board_reply({{"ready", true}, {"plan", it->second}});
   });
-  server.handle("POST", kPathPeers, 1 << 20, [runs, parse](const net::Request& r) -> Result<net::Reply> {
+  server.handle("POST", kPathPeers, 1 << 20, [board_of, parse](const net::Request& r) -> Result<net::Reply> {
     XMAP_ASSIGN(json j, parse(r));
-    auto rb_ptr = runs->get();
+    auto [rb_ptr, wrong] = board_of(j);
+    if (!rb_ptr) return board_reply({{"error", wrong}});
     RunBoard& rb = *rb_ptr;
     std::lock_guard lock(rb.mu);
     rb.markets[j.value("robot", "")] = j.value("market", "");
@@ -503,10 +516,11 @@ void install_board(net::Server& server, const std::shared_ptr<Runs>& runs) {
     for (const auto& [robot, address] : rb.markets) peers[robot] = address;
     return board_reply({{"ready", true}, {"peers", peers}});
   });
-  auto state_handler = [runs, parse](bool entering) {
-    return [runs, parse, entering](const net::Request& r) -> Result<net::Reply> {
+  auto state_handler = [board_of, parse](bool entering) {
+    return [board_of, parse, entering](const net::Request& r) -> Result<net::Reply> {
       XMAP_ASSIGN(json j, parse(r));
-      auto rb_ptr = runs->get();
+      auto [rb_ptr, wrong] = board_of(j);
+      if (!rb_ptr) return board_reply({{"error", wrong}});
       RunBoard& rb = *rb_ptr;
       if (!rb.board) return board_reply({{"error", "no run is under way"}});
       std::string robot = j.value("robot", ""), state = j.value("state", "");
@@ -524,9 +538,10 @@ void install_board(net::Server& server, const std::shared_ptr<Runs>& runs) {
   };
   server.handle("POST", kPathEnter, 1 << 20, state_handler(true));
   server.handle("POST", kPathExit, 64 << 20, state_handler(false));
-  server.handle("POST", kPathFinal, 1 << 20, [runs, parse](const net::Request& r) -> Result<net::Reply> {
+  server.handle("POST", kPathFinal, 1 << 20, [board_of, parse](const net::Request& r) -> Result<net::Reply> {
     XMAP_ASSIGN(json j, parse(r));
-    auto rb_ptr = runs->get();
+    auto [rb_ptr, wrong] = board_of(j);
+    if (!rb_ptr) return board_reply({{"error", wrong}});
     RunBoard& rb = *rb_ptr;
     if (j.contains("served")) {
       std::lock_guard lock(rb.mu);
@@ -535,9 +550,10 @@ void install_board(net::Server& server, const std::shared_ptr<Runs>& runs) {
     }
     return board_reply({{"go", rb.board->finished()}});
   });
-  server.handle("POST", kPathFail, 1 << 20, [runs, parse](const net::Request& r) -> Result<net::Reply> {
+  server.handle("POST", kPathFail, 1 << 20, [board_of, parse](const net::Request& r) -> Result<net::Reply> {
     XMAP_ASSIGN(json j, parse(r));
-    auto rb_ptr = runs->get();
+    auto [rb_ptr, wrong] = board_of(j);
+    if (!rb_ptr) return board_reply({{"error", wrong}});
     RunBoard& rb = *rb_ptr;
     std::lock_guard lock(rb.mu);
     if (rb.failure.empty()) rb.failure = fmt::format("{}: {}", j.value("robot", "?"), j.value("error", "?"));
@@ -681,7 +697,7 @@ void write_row(Output& o, const Row& r) {
 // named namespaces, so nothing is mounted (`ip netns` bind-mounts /run/netns, which stayed
 // behind in a fresh-machine root). Needs root (run_fleet checks it before anything is
 // written). Torn down when destroyed, so a failed run leaves nothing behind.
-struct Hosts {
+struct Namespaces {
   std::string ip_program, bridge, log;
   std::vector<pid_t> holders;
   std::map<std::string, std::string> address;  // robot -> its IPv4 address
@@ -743,7 +759,7 @@ struct Hosts {
     }
     return Status::Ok();
   }
-  ~Hosts() {
+  ~Namespaces() {
     // A namespace goes with its last process, and its veth pair with it.
     for (pid_t h : holders) {
       ::kill(h, SIGTERM);
@@ -762,7 +778,7 @@ struct Coordinator {
   fs::path out, cache_dir;
   unsigned jobs = 1;
   std::string board_host = "127.0.0.1";
-  std::unique_ptr<Hosts> hosts;  // netns: true
+  std::unique_ptr<Namespaces> namespaces;  // netns: true
   std::unique_ptr<net::Server> server;
   std::shared_ptr<Runs> runs = std::make_shared<Runs>();
   std::string central_csv;  // CENTRAL's server, one line per run
@@ -830,6 +846,18 @@ Status start_central(Central& s, const fs::path& dir, const fleet::Config& c, un
   return Status::Ok();
 }
 
+// The launch command's words for `robot`, its placeholders filled in.
+std::vector<std::string> launch_words(const fleet::HostsConfig& h, const std::string& robot) {
+  std::vector<std::string> words;
+  for (std::string w : h.launch) {
+    for (auto [key, value] : {std::pair<std::string, std::string>{"{robot}", robot}, {"{address}", h.address.at(robot)}})
+      for (size_t at = w.find(key); at != std::string::npos; at = w.find(key, at + value.size()))
+        w.replace(at, key.size(), value);
+    words.push_back(std::move(w));
+  }
+  return words;
+}
+
 const fleet::LogSpec& spec_of(const fleet::Plan& plan, const std::string& id) {
   for (const fleet::LogSpec& l : plan.logs)
     if (l.id == id) return l;
@@ -845,6 +873,7 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
   fs::create_directories(dir, ec);
   if (ec) return Error(Code::io, "unable to make '{}': {}", dir.string(), ec.message());
   auto rb = std::make_shared<RunBoard>();
+  rb->id = fmt::format("trial-{}/{}", trial, arm.name);
   rb->board = std::make_unique<fleet::Board>(c.robots, c.rounds, co.jobs);
   const bool central = arm.strategy == "central";
   rb->traders = arm.trades() && !central ? c.robots.size() : 0;
@@ -878,7 +907,9 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
               {"repo", repo.string()},
               {"shop", shop.string()},
               {"logs", fs::absolute(dir).string()},
-              {"listen", co.hosts ? co.hosts->address.at(name) : std::string("127.0.0.1")},
+              {"listen", co.namespaces       ? co.namespaces->address.at(name)
+                         : c.hosts.enabled() ? c.hosts.address.at(name)
+                                             : std::string("127.0.0.1")},
               {"latency_ms", c.latency_ms},
               {"seed", (Rng(c.seed).fork(trial).fork(seed_from(name)).next() >> 24)},
               {"rounds", rounds},
@@ -899,10 +930,12 @@ Result<std::vector<Row>> run_arm(Coordinator& co, size_t trial, const fleet::Arm
   std::map<std::string, pid_t> pids;
   Status failure;
   for (const std::string& name : c.robots) {
-    std::vector<std::string> argv = {(executable_dir() / "xmap-vision").string(), "fleet", "robot", "--board", board,
-                                     "--name", name};
+    std::vector<std::string> argv;
+    if (c.hosts.enabled()) argv = launch_words(c.hosts, name);  // e.g. ssh -n HOST
+    argv.insert(argv.end(), {c.hosts.program.empty() ? (executable_dir() / "xmap-vision").string() : c.hosts.program,
+                             "fleet", "robot", "--board", board, "--name", name, "--run", rb->id});
     SpawnNetwork where;  // with netns: true, the robot's own namespace
-    if (co.hosts) where.netns = co.hosts->netns.at(name);
+    if (co.namespaces) where.netns = co.namespaces->netns.at(name);
     auto pid = spawn(argv, "", {}, (dir / (name + ".log")).string(), where);
     if (!pid.ok()) {
       failure = pid.status();
@@ -1127,6 +1160,23 @@ int run_fleet(Context& ctx, const FleetArgs& a) {
   }
   if (config.netns && ::geteuid() != 0)
     return report(ctx, Error(Code::invalid, "{}: netns: true needs root (network namespaces, veth pairs, a bridge)", a.file));
+  if (config.hosts.enabled() && config.hosts.launch[0].find('/') == std::string::npos) {
+    // spawn runs a path; the launch command is found on PATH once, before anything is written.
+    auto found = find_program(config.hosts.launch[0]);
+    if (!found.ok()) return report(ctx, Error(Code::invalid, "{}: hosts.launch: {}", a.file, found.status().message()));
+    config.hosts.launch[0] = *found;
+  }
+  net::Limits limits;
+  limits.threads = std::max<size_t>(8, config.robots.size() + 2);
+  limits.max_request_bytes = 64 << 20;
+  std::unique_ptr<net::Server> board;  // on hosts, the board's address is checked before anything is written
+  if (config.hosts.enabled()) {
+    auto s = net::Server::listen(config.hosts.board, 0, limits, {});
+    if (!s.ok())
+      return report(ctx, Error(Code::invalid, "{}: hosts.board: the board cannot listen on {} ({}): is it an address of this machine?",
+                               a.file, config.hosts.board, s.status().message()));
+    board = std::move(s).value();
+  }
   std::error_code ec;
   if (a.out.empty()) return report(ctx, Error(Code::invalid, "--out DIR is required"));
   if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec) && !a.force)
@@ -1190,14 +1240,16 @@ int run_fleet(Context& ctx, const FleetArgs& a) {
                             co.cache_dir.string());
   }
   if (config.netns) {
-    co.hosts = std::make_unique<Hosts>();
-    if (Status s = co.hosts->make(config.robots, co.out / "runs" / "netns.log"); !s.ok()) return report(ctx, s);
-    co.board_host = Hosts::kBridgeAddress;
+    co.namespaces = std::make_unique<Namespaces>();
+    if (Status s = co.namespaces->make(config.robots, co.out / "runs" / "netns.log"); !s.ok()) return report(ctx, s);
+    co.board_host = Namespaces::kBridgeAddress;
   }
-  net::Limits limits;
-  limits.threads = std::max<size_t>(8, config.robots.size() + 2);
-  limits.max_request_bytes = 64 << 20;
-  XMAP_ASSIGN_OR_REPORT(co.server, net::Server::listen(co.board_host, 0, limits, {}));
+  if (board) {
+    co.board_host = config.hosts.board;
+    co.server = std::move(board);
+  } else {
+    XMAP_ASSIGN_OR_REPORT(co.server, net::Server::listen(co.board_host, 0, limits, {}));
+  }
   install_board(*co.server, co.runs);
   if (Status s = co.server->start(); !s.ok()) return report(ctx, s);
   Output o;
@@ -1258,6 +1310,7 @@ void setup_fleet(CLI::App& app, Context& ctx) {
     CLI::App* sub = cmd->add_subcommand("robot", "One robot of a fleet, driven by the board of xmap fleet run");
     sub->add_option("--board", a->board, "The board's HOST:PORT")->required();
     sub->add_option("--name", a->name, "This robot's name")->required();
+    sub->add_option("--run", a->run, "The run it belongs to (trial-T/ARM), as the coordinator says")->required();
     sub->callback([a, &ctx] { ctx.exit_code = run_robot(ctx, *a); });
   }
 }

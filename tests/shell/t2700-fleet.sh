@@ -75,6 +75,85 @@ test_expect_success 'robots on hosts of their own (network namespaces) give the 
 	! ip link show | grep " xmb[0-9]*:\| xh[0-9]*-[0-9]*@"
 '
 
+# Hosts for the next tests: one network namespace each, held by a sleep and joined to one bridge
+# by a veth pair, made here and not by xmap. The coordinator knows only their addresses and a
+# launch command, on-host, which runs a command on a robot's host as `ssh HOST COMMAND` would.
+make_hosts() {
+	ip link add xtb$$ type bridge && ip addr add 10.214.0.1/16 dev xtb$$ && ip link set xtb$$ up &&
+	for i in 1 2 3; do
+		unshare --net sleep infinity &
+		echo $! >robot$i.pid &&
+		pid=$! &&
+		for t in $(seq 200); do
+			test "$(readlink /proc/$pid/ns/net)" != "$(readlink /proc/self/ns/net)" && break
+			sleep 0.01
+		done &&
+		ip link add xth$$-$i type veth peer name xtr$$-$i &&
+		ip link set xtr$$-$i netns $pid &&
+		ip link set xth$$-$i master xtb$$ && ip link set xth$$-$i up &&
+		nsenter --net=/proc/$pid/ns/net ip addr add 10.214.0.$((i + 1))/16 dev xtr$$-$i &&
+		nsenter --net=/proc/$pid/ns/net ip link set xtr$$-$i up &&
+		nsenter --net=/proc/$pid/ns/net ip link set lo up || return 1
+	done
+}
+remove_hosts() {
+	for i in 1 2 3; do test -s robot$i.pid && kill $(cat robot$i.pid) 2>/dev/null; done
+	ip link del xtb$$ 2>/dev/null
+	rm -f robot?.pid
+	true
+}
+cat >on-host <<SH
+#!/bin/sh
+# on-host ROBOT COMMAND...: COMMAND in ROBOT's namespace. Before robot1's real start, a robot of
+# another run (trial-7/ebn) tries to join the board, and must be refused.
+robot=\$1
+shift
+echo "\$robot \$*" >>"$PWD/launched"
+ns=--net=/proc/\$(cat "$PWD/\$robot.pid")/ns/net
+if [ "\$robot" = robot1 ] && ! [ -e "$PWD/stale.out" ]; then
+	stale=\$(printf "%s\\n" "\$@" | sed "s,^trial-[0-9]*/.*,trial-7/ebn,")
+	nsenter \$ns -- \$stale >"$PWD/stale.out" 2>&1
+	echo "exit \$?" >>"$PWD/stale.out"
+fi
+exec nsenter \$ns -- "\$@"
+SH
+chmod +x on-host
+{ cat fleet.yaml && cat <<YAML; } >hosts.yaml
+hosts:
+  board: 10.214.0.1
+  launch: [$PWD/on-host, "{robot}"]
+  robots: {robot1: 10.214.0.2, robot2: 10.214.0.3, robot3: 10.214.0.4}
+YAML
+
+test_expect_success 'robots on hosts reached by a launch command give the netns results, byte for byte' '
+	make_hosts &&
+	{ xmap fleet run hosts.yaml --out five --jobs 2 --cache cache >/dev/null 2>err || { cat err; remove_hosts; false; }; } &&
+	remove_hosts &&
+	# The addresses are as long as those of the netns run (10.213.0.x), so even the market bytes agree.
+	test_cmp four/drives.csv five/drives.csv &&
+	test_cmp four/dropouts.csv five/dropouts.csv &&
+	grep "\"10\.214\.0\.[0-9]*:[0-9]*\"" five/runs/trial-0/all/robot1.trade-0.json &&
+	# Each robot of each of the four runs was started by the launch command, on its host.
+	test_line_count = 12 launched &&
+	grep "^robot2 $(dirname "$XMAP")/xmap-vision fleet robot --board 10\.214\.0\.1:[0-9]* --name robot2 --run trial-0/central$" launched &&
+	grep "the board is running .trial-0/ebn., not .trial-7/ebn." stale.out &&
+	grep "^exit 1$" stale.out
+'
+
+test_expect_success 'a robot whose launch command fails stops the run, naming it' '
+	sed "s,launch: .*,launch: [false],; s,board: .*,board: 127.0.0.1," hosts.yaml >nohost.yaml &&
+	test_must_fail --code=128 xmap fleet run nohost.yaml --out six --cache cache 2>err &&
+	grep "trial 0, arm ebn: robot[1-3] exited 1" err &&
+	sed "s,launch: .*,launch: [no-such-launcher]," hosts.yaml >nolauncher.yaml &&
+	test_must_fail --code=1 xmap fleet run nolauncher.yaml --out seven 2>err &&
+	grep "hosts.launch: .no-such-launcher. is not installed" err &&
+	! test -e seven &&
+	# Without make_hosts, 10.214.0.1 is no address of this machine.
+	test_must_fail --code=1 xmap fleet run hosts.yaml --out seven 2>err &&
+	grep "hosts.board: the board cannot listen on 10.214.0.1" err &&
+	! test -e seven
+'
+
 test_expect_success 'another seed plans another experiment' '
 	xmap fleet run fleet.yaml --out three --seed 6 --trials 1 --cache cache >/dev/null 2>&1 &&
 	! cmp -s one/drives.csv three/drives.csv

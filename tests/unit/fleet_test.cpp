@@ -270,6 +270,49 @@ TEST(FleetConfig, ChangeRobotMustBeARobot) {
       5, "change.robot");
 }
 
+TEST(FleetConfig, HostsGiveEveryRobotAnAddressAndALaunchCommand) {
+  Result<Config> r = parse_config(
+      "streets: [BROAD]\n"
+      "robots: [ann, bob]\n"
+      "hosts:\n"
+      "  board: 10.0.0.1\n"
+      "  launch: [ssh, -n, -o, BatchMode=yes, \"pi@{address}\", \"{robot}\"]\n"
+      "  program: /opt/xmap/bin/xmap-vision\n"
+      "  robots: {ann: 10.0.0.11, bob: 10.0.0.11}\n",
+      "fleets/FLEET.yaml");
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_TRUE(r->hosts.enabled());
+  EXPECT_EQ(r->hosts.board, "10.0.0.1");
+  EXPECT_EQ(r->hosts.launch, (std::vector<std::string>{"ssh", "-n", "-o", "BatchMode=yes", "pi@{address}", "{robot}"}));
+  EXPECT_EQ(r->hosts.program, "/opt/xmap/bin/xmap-vision");
+  // Two robots may share a host.
+  EXPECT_EQ(r->hosts.address, (std::map<std::string, std::string>{{"ann", "10.0.0.11"}, {"bob", "10.0.0.11"}}));
+  Result<Config> none = parse_config("streets: [BROAD]\nrobots: 2\n", "x");
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->hosts.enabled());
+}
+
+TEST(FleetConfig, BadHostsAreRefusedNamingTheKey) {
+  const std::string head = "streets: [BROAD]\nrobots: 2\nhosts:\n";
+  const std::string board = "  board: 10.0.0.1\n", launch = "  launch: [ssh, \"{address}\"]\n";
+  const std::string both = "  robots: {robot1: 10.0.0.2, robot2: 10.0.0.3}\n";
+  expect_invalid(head + launch + both, 4, "board");  // the line of the map's first key
+  expect_invalid(head + board + both, 4, "launch");
+  expect_invalid(head + board + launch, 4, "hosts.robots");
+  expect_invalid(head + "  board: coordinator.lab\n" + launch + both, 4, "hosts.board");
+  expect_invalid(head + board + "  launch: ssh {address}\n" + both, 5, "hosts.launch");
+  expect_invalid(head + board + "  launch: []\n" + both, 5, "hosts.launch");
+  expect_invalid(head + board + "  launch: [ssh, \"{adress}\"]\n" + both, 5, "{adress}");
+  expect_invalid(head + board + launch + "  program: bin/xmap-vision\n" + both, 6, "hosts.program");
+  expect_invalid(head + board + launch + "  robots: {robot1: 10.0.0.2}\n", 6, "robot2");
+  expect_invalid(head + board + launch + "  robots: {robot1: 10.0.0.2, robot2: 10.0.0.3, robot3: 10.0.0.4}\n", 6,
+                 "robot3");
+  expect_invalid(head + board + launch + "  robots: {robot1: 10.0.0.2, robot2: 10.0.0.300}\n", 6,
+                 "hosts.robots.robot2");
+  expect_invalid(head + board + launch + "  user: pi\n" + both, 6, "user");
+  expect_invalid("streets: [BROAD]\nrobots: 2\nnetns: true\nhosts:\n" + board + launch + both, 5, "netns");
+}
+
 // ---------------------------------------------------------------------------------------------
 // Plan
 

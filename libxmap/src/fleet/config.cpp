@@ -4,6 +4,8 @@
 #include <cmath>
 #include <set>
 
+#include <arpa/inet.h>
+
 #include <yaml-cpp/yaml.h>
 
 #include "xmap/model/codec.h"
@@ -93,12 +95,60 @@ void check_keys(const YAML::Node& map, const std::set<std::string>& allowed, con
   }
 }
 
+std::string ipv4(const YAML::Node& n, const std::string& key) {
+  std::string s = scalar<std::string>(n, key);
+  in_addr a{};
+  if (::inet_pton(AF_INET, s.c_str(), &a) != 1)
+    throw Bad{fmt::format("'{}': '{}' is not an IPv4 address (a.b.c.d)", key, s), n.Mark()};
+  return s;
+}
+
+// `hosts:`: board, launch, program and robots (every robot of the fleet, each an address).
+HostsConfig read_hosts(const YAML::Node& h, const std::vector<std::string>& robots) {
+  if (!h.IsMap()) throw Bad{"'hosts' wants board, launch and robots", h.Mark()};
+  check_keys(h, {"board", "launch", "program", "robots"}, "'hosts'");
+  HostsConfig c;
+  if (!h["board"]) throw Bad{"'hosts' has no 'board': the address robots reach the coordinator at", h.Mark()};
+  c.board = ipv4(h["board"], "hosts.board");
+  if (!h["launch"]) throw Bad{"'hosts' has no 'launch': the command that starts a robot on its host", h.Mark()};
+  const YAML::Node l = h["launch"];
+  if (!l.IsSequence() || l.size() == 0)
+    throw Bad{"'hosts.launch' wants a list of words, e.g. [ssh, -n, \"{address}\"]", l.Mark()};
+  for (const YAML::Node& w : l) {
+    std::string word = scalar<std::string>(w, "hosts.launch");
+    // Only the two placeholders: a typo such as {adress} must not reach a shell on a host.
+    for (size_t at = word.find('{'); at != std::string::npos; at = word.find('{', at + 1)) {
+      size_t end = word.find('}', at);
+      std::string p = word.substr(at, end == std::string::npos ? std::string::npos : end - at + 1);
+      if (p != "{robot}" && p != "{address}")
+        throw Bad{fmt::format("'hosts.launch': '{}' is not {{robot}} or {{address}}", p), w.Mark()};
+    }
+    c.launch.push_back(std::move(word));
+  }
+  if (c.launch.front().empty()) throw Bad{"'hosts.launch' starts with an empty word", l.Mark()};
+  if (auto p = h["program"]) {
+    c.program = scalar<std::string>(p, "hosts.program");
+    if (c.program.empty() || c.program.front() != '/')
+      throw Bad{fmt::format("'hosts.program': '{}' is not an absolute path", c.program), p.Mark()};
+  }
+  const YAML::Node r = h["robots"];
+  if (!r || !r.IsMap()) throw Bad{"'hosts.robots' wants each robot's address (robot1: 10.0.0.11)", r ? r.Mark() : h.Mark()};
+  check_keys(r, std::set<std::string>(robots.begin(), robots.end()), "'hosts.robots'");
+  // Two robots may share a host (their servers take ports of their own), and the coordinator
+  // may be on one of them.
+  for (const std::string& robot : robots) {
+    if (!r[robot]) throw Bad{fmt::format("'hosts.robots' gives no address for '{}'", robot), r.Mark()};
+    c.address[robot] = ipv4(r[robot], "hosts.robots." + robot);
+  }
+  return c;
+}
+
 Config read(const YAML::Node& root) {
   if (!root.IsMap()) throw Bad{"the file is not a mapping of keys to values", root.Mark()};
   check_keys(root,
              {"name", "world", "streets", "robots", "rounds", "logs", "assignment", "arms", "choice", "shopping",
-              "window", "budget", "max_features", "epsilon", "exploit", "latency_ms", "netns", "trials", "seed",
-              "change"},
+              "window", "budget", "max_features", "epsilon", "exploit", "latency_ms", "netns", "hosts", "trials",
+              "seed", "change"},
              "the fleet");
   Config c;
   if (auto n = root["name"]) {
@@ -181,6 +231,10 @@ Config read(const YAML::Node& root) {
   }
   if (auto n = root["latency_ms"]) c.latency_ms = integer<unsigned>(n, "latency_ms", 0, 10000);
   if (auto n = root["netns"]) c.netns = scalar<bool>(n, "netns");
+  if (auto h = root["hosts"]) {
+    c.hosts = read_hosts(h, c.robots);
+    if (c.netns) throw Bad{"'hosts' and 'netns: true' cannot both be given: robots are on hosts or in namespaces", h.Mark()};
+  }
   if (auto n = root["trials"]) c.trials = integer<size_t>(n, "trials", 1, 1000);
   if (auto n = root["seed"]) c.seed = integer<uint64_t>(n, "seed", 0, uint64_t(1) << 53);
   if (auto ch = root["change"]) {

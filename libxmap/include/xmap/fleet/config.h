@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -27,6 +28,19 @@ struct Arm {
                          // bandit-explore-exploit, central (optionally NAME:tag for variants)
   std::string strategy;  // xmap trade's --strategy; empty for ebn (no trading at all)
   bool trades() const { return !strategy.empty(); }
+};
+
+// Robots on hosts of their own, started by a launch command the operator names (ssh, a
+// cluster's job runner, nsenter): FLEET.yaml's `hosts:`. The coordinator runs
+// `launch... program fleet robot --board BOARD:PORT --name ROBOT --run RUN`, with {robot} and
+// {address} in `launch` replaced; every host must see the coordinator's --out directory (and
+// --cache) at the same path, as on a shared file system.
+struct HostsConfig {
+  std::string board;                           // the IPv4 address the board listens on, that every robot reaches
+  std::vector<std::string> launch;             // the command's first words; empty: hosts are not in use
+  std::string program;                         // the robot's xmap-vision on the hosts (empty: the coordinator's)
+  std::map<std::string, std::string> address;  // robot -> the IPv4 address its servers listen on
+  bool enabled() const { return !launch.empty(); }
 };
 
 struct Config {
@@ -58,6 +72,7 @@ struct Config {
   // the proxy is there all the same, counting bytes).
   unsigned latency_ms = 0;
   bool netns = false;  // each robot in a network namespace of its own (root only)
+  HostsConfig hosts;   // each robot on a host of its own (exclusive with netns)
   size_t trials = 5;
   uint64_t seed = 1;
   // The round (0-based) from which `change_robot` alone drives `change_condition`: the robot
@@ -69,8 +84,8 @@ struct Config {
 
 // Parses FLEET.yaml. Code::invalid naming `source`, the line and the key for a syntax error,
 // an unknown key (a typo must not pass silently), a value of the wrong type or out of range,
-// an unknown arm, or a robot named twice. Streets and conditions are checked against the
-// world by the runner, which has it.
+// an unknown arm, a robot named twice, or `hosts` that leave a robot without an address.
+// Streets and conditions are checked against the world by the runner, which has it.
 Result<Config> parse_config(std::string_view text, std::string_view source);
 
 // The arms xmap knows: ebn and the strategies of xmap trade.
