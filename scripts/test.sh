@@ -1,21 +1,27 @@
 #!/usr/bin/env bash
-# Builds xmap and runs the whole test suite (unit, shell end-to-end, man-page lint, fuzz corpus
-# replay, benchmark smoke runs); then builds it again with AddressSanitizer and
-# UndefinedBehaviorSanitizer and runs the unit and shell tests under them (README,
-# "Reliability"). Installs the Debian packages it needs first. CI runs exactly this.
-# XMAP_SKIP_SANITIZERS=1 skips the second build.
+# Runs the whole test suite, in two trees. It builds xmap and runs the unit tests, the man-page
+# lint, the fuzz corpus replays, the examples and the benchmarks' smoke runs; then it builds
+# xmap again with AddressSanitizer and UndefinedBehaviorSanitizer and runs the unit tests, the
+# replays and every shell (end-to-end) test under them (README, "Reliability"). The shell
+# tests run only there: the sanitized tree runs the same commands and checks more, and a second
+# run of them in the normal tree cost CI about 8 minutes. Installs the Debian packages it needs
+# first. CI runs exactly this. XMAP_SKIP_SANITIZERS=1 skips the second tree and runs every test
+# in the normal one.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 sh "$here/scripts/install-deps.sh"
 build=${XMAP_BUILD_DIR:-$here/build}
 cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DXMAP_WERROR=ON
 cmake --build "$build"
-ctest --test-dir "$build" --output-on-failure -j "$(nproc)"
 
 if [ "${XMAP_SKIP_SANITIZERS:-}" = 1 ]; then
+	ctest --test-dir "$build" --output-on-failure -j "$(nproc)"
 	echo "sanitizers: skipped (XMAP_SKIP_SANITIZERS=1)"
 	exit 0
 fi
+# Unit tests, fuzz replays, man-page lint, the examples and the benchmarks' smoke runs.
+ctest --test-dir "$build" --output-on-failure -j "$(nproc)" -E '^shell/'
+
 asan=${XMAP_ASAN_BUILD_DIR:-$here/build-asan}
 # The asan preset: -O1 and line tables only, since the sanitizers' checks make -O2 take twice
 # as long to compile, and a report needs file and line, not variables.
@@ -30,6 +36,7 @@ export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 # Leaks inside third-party libraries, not ours (tests/lsan.supp says which).
 export LSAN_OPTIONS=suppressions=$here/tests/lsan.supp
 # Under the sanitizers: the unit tests, the fuzz corpus replays and every shell test; not the
-# two examples and the benchmarks' smoke runs, whose commands the shell tests run too.
+# two examples and the benchmarks' smoke runs (the normal tree's), whose commands the shell
+# tests run too.
 ctest --test-dir "$asan" --output-on-failure -j "$(nproc)" \
 	-R '^(fuzz-replay/.*|[A-Z][A-Za-z0-9]*[.].*|shell/t[0-9].*)$'
