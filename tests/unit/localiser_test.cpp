@@ -3,6 +3,7 @@
 // one part, localise the other) and vtest.avi (a place never seen, which must not localise).
 // The data comes from Debian packages that scripts/install-deps.sh installs; a missing file
 // fails the test.
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -328,6 +329,126 @@ TEST(Localiser, OdometryGateRefusesLookAlikePlacesDownTheStreet) {
   }
   EXPECT_GT(judged, 400u);
   EXPECT_EQ(wrong, 0u) << "false localisations of " << judged;
+}
+
+// Frames of one street-world foray, as nodes a robot would record (metric: depth gives points).
+struct StreetNodes {
+  std::vector<Node> nodes;
+  std::vector<View> views;
+  std::vector<double> along;  // metres from the street's start
+};
+StreetNodes street_nodes(const char* street, const char* condition, size_t frames, double spacing) {
+  StreetNodes out;
+  auto made = world::World::make({});
+  EXPECT_TRUE(made.ok()) << made.status().message();
+  if (!made.ok()) return out;
+  world::World w = std::move(made).value();
+  world::Renderer r(w);
+  Intrinsics k;
+  k.fx = r.camera().fx, k.fy = r.camera().fy, k.cx = r.camera().cx, k.cy = r.camera().cy;
+  k.calibrated = true;
+  Localiser loc(vocabulary(), FeatureParams{}, LocaliserParams{});
+  world::ForayOptions o;
+  o.street = street, o.condition = condition, o.frames = frames, o.spacing = spacing, o.seed = 7;
+  auto plan = world::plan_foray(w, o);
+  EXPECT_TRUE(plan.ok());
+  if (!plan.ok()) return out;
+  for (size_t i = 0; i < plan->frames.size(); ++i) {
+    cv::Mat depth;
+    cv::Mat g = r.render(*plan, i, &depth);
+    View v = loc.make_view(g, k, &depth, nullptr);
+    Node n;
+    n.id.bytes.fill(uint8_t(i + 1));
+    n.descriptors = to_descriptors(v.features);
+    n.keypoints = v.features.keypoints;
+    for (uint32_t j = 0; j < v.points.size(); ++j)
+      if (std::isfinite(v.points[j].z()) && v.points[j].z() > 0) n.landmarks.push_back({j, v.points[j]});
+    set_node_intrinsics(n, k);
+    out.nodes.push_back(std::move(n));
+    out.views.push_back(std::move(v));
+    out.along.push_back(plan->frames[i].along);
+  }
+  return out;
+}
+
+// Γ_M's pairs are one place: the verified pose of two nodes further apart than same_place is
+// refused even though the localiser would accept it (up to max_offset), since superseding one
+// of them would leave a gap in the map.
+TEST(Localiser, MatcherPairsOnlyNodesWithinTheSamePlace) {
+  auto vocab = vocabulary();
+  ASSERT_TRUE(vocab);
+  const LocaliserParams p;
+  ASSERT_LT(p.same_place, p.max_offset);
+  StreetNodes s = street_nodes("ST-ANNES", "day", 24, 1.0);
+  ASSERT_EQ(s.nodes.size(), 24u);
+  auto m = make_localiser_matcher(vocab);
+  size_t near_pairs = 0, far_verified = 0;
+  for (size_t i = 0; i + 6 < s.nodes.size(); i += 3) {
+    for (size_t j : {i + 1, i + 6}) {
+      // verify() with the greater id as the query, as the matcher does.
+      Verification v = verify(s.views[j], s.views[i], p);
+      std::vector<Node> a{s.nodes[i]}, b{s.nodes[j]};
+      auto pairs = m->match(a, b, nullptr);
+      ASSERT_TRUE(pairs.ok());
+      const bool accepted = v.inliers >= p.min_inliers && v.metric;
+      if (!accepted) continue;
+      const double apart = v.pose.translation.norm();
+      SCOPED_TRACE(testing::Message() << "frames " << i << " and " << j << ", " << apart << " m apart by the pose");
+      if (apart <= p.same_place) {
+        EXPECT_EQ(pairs->size(), 1u);
+        near_pairs += j == i + 1;
+      } else {
+        EXPECT_TRUE(pairs->empty());
+        far_verified += j == i + 6;
+      }
+    }
+  }
+  // The street gives both cases: neighbouring frames pair, and frames 6 m apart verify but
+  // are refused.
+  EXPECT_GE(near_pairs, 3u);
+  EXPECT_GE(far_verified, 1u);
+}
+
+// A node EBN records keeps the frame's best appearance score against the map it failed to
+// localise in, γ under the appearance policy: 0 in an empty map, above 0 once it has nodes.
+TEST(Localiser, EbnRecordsTheAppearanceScoreOfANewExperience) {
+  auto vocab = vocabulary();
+  ASSERT_TRUE(vocab);
+  StreetNodes day = street_nodes("ST-ANNES", "day", 12, 2.0), night = street_nodes("ST-ANNES", "night", 12, 2.0);
+  ASSERT_EQ(day.views.size(), 12u);
+  ASSERT_EQ(night.views.size(), 12u);
+  Localiser map(vocab, FeatureParams{}, LocaliserParams{});
+  auto drive = [&](const StreetNodes& s, uint64_t seed) {
+    ExperienceOptions eo;
+    eo.agent = "robot";
+    eo.seed = seed;
+    Foray f(map, eo);
+    for (size_t i = 0; i < s.views.size(); ++i) {
+      ForayFrame fr;
+      fr.view = s.views[i];
+      fr.name = std::to_string(i);
+      fr.time = double(i);
+      FrameOutcome out = f.step(std::move(fr));
+      if (out.added) {
+        EXPECT_FLOAT_EQ(float(f.patch().inserts.back().node.quality.at("appearance")), out.localisation.best_score);
+      }
+    }
+    return f.patch();
+  };
+  PatchInput first = drive(day, 1);
+  ASSERT_FALSE(first.inserts.empty());
+  for (const auto& ins : first.inserts) EXPECT_EQ(ins.node.quality.at("appearance"), 0.0);
+  for (const auto& ins : first.inserts) {
+    Node n = ins.node;
+    ASSERT_TRUE(canonicalize(n).ok());
+    map.add(n);
+  }
+  PatchInput second = drive(night, 2);  // at night the day map localises little
+  ASSERT_FALSE(second.inserts.empty());
+  for (const auto& ins : second.inserts) {
+    EXPECT_GT(ins.node.quality.at("appearance"), 0.0);
+    EXPECT_LE(ins.node.quality.at("appearance"), 1.0);
+  }
 }
 
 }  // namespace

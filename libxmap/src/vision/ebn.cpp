@@ -142,6 +142,10 @@ FrameOutcome Foray::step(ForayFrame frame) {
     // γ under the inliers policy (and the market's price): the features a visual odometry
     // could track at this node, those with a 3D point, unless the caller measured VO itself.
     if (!n.quality.count("vo_inliers")) n.quality["vo_inliers"] = static_cast<double>(n.landmarks.size());
+    // γ under the appearance policy: the paper's "appearance similarity (FAB-MAP match scores
+    // from candidate to map)", the best tf-idf score of this frame against the map it failed
+    // to localise in (0 in an empty map).
+    if (!n.quality.count("appearance")) n.quality["appearance"] = static_cast<double>(out.localisation.best_score);
     set_node_intrinsics(n, frame.view.camera);
     if (anchor_) {
       Edge e;

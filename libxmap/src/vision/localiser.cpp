@@ -526,6 +526,8 @@ Localisation Localiser::localise(const View& view, std::span<const Uuid> prior,
     seen.push_back(h.entry);
     hits.push_back(h);
   }
+  for (const auto& h : hits) out.best_score = std::max(out.best_score, h.score);
+  if (!found.empty()) out.best_score = std::max(out.best_score, found.front().score);
   out.timing.query_ms = ms_since(t0);
   auto t1 = Clock::now();
   // Candidates in the index's order (best appearance first, then the prior's neighbours); the
@@ -621,6 +623,7 @@ class LocaliserMatcher final : public Matcher {
       // The great node is the query: its pose in the small one's frame is the pair's pose.
       Verification v = verify(vg, vs, p_);
       if (v.inliers < p_.min_inliers) return;
+      if (v.metric && !(v.pose.translation.norm() <= p_.same_place)) return;
       MatchPair m;
       m.a = c.a;
       m.b = c.b;

@@ -77,6 +77,13 @@ struct LocaliserParams {
   // and blocks at most this many apart. Pairs with any other label, or none, are verified. A
   // pair's verdict still depends on the two nodes alone. Negative: no bound.
   int product_hops = 1;
+  // Γ_M's "same place": a pair whose metric pose puts the nodes further apart than this is not
+  // one. Of a matched pair one node is superseded, and the one kept must still serve the
+  // frames the other did; with pairs up to max_offset apart, merges of robots that drove one
+  // street thinned its map to about one robot's node count with gaps between them, and trading
+  // lost to EBN (README, case study 3). Half of max_offset: a frame within it of the superseded
+  // node is within max_offset of the one kept. Non-metric poses are not bounded.
+  float same_place = 4.0f;  // metres
 };
 
 // Whether two products are within `hops` street blocks of each other ("NAME/NN" labels), or
@@ -132,6 +139,9 @@ struct Localisation {
   Geometry geometry = Geometry::none;
   bool metric = false;
   uint32_t candidates = 0;   // nodes verified
+  // The best tf-idf score of any node scored (the prior's and the index's), ok or not: the
+  // frame's appearance similarity to the map, which EBN keeps as a new node's `appearance`.
+  float best_score = 0;
   Timing timing;
 };
 
