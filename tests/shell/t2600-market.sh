@@ -117,12 +117,14 @@ test_expect_success 'a window shopper buys the current product and its neighbour
 '
 
 test_expect_success 'a shopper on recommendation also buys what the favourite seller sells best' '
-	# robot3 bought ALPHA/01 from robot1 (its advisory: robot1 is its favourite for ALPHA/01),
-	# and robot1 advertises ALPHA/01 as its best seller.
+	# robot3 bought ALPHA/01 from robot1 (its advisory: robot1 is its favourite for ALPHA/01).
+	# robot1 advertises as its best seller whichever product it has sold most nodes of since.
+	xmap market advise "$(market robot1)" --json >adv2.json &&
+	best=$(json_get adv2.json "j[\"advertisements\"][0][\"product\"]") &&
 	xmap -C robot2.xmap trade "$(market robot1)" "$(market robot3)" --shopping recommend \
 		--product ALPHA/01 --json >r.json &&
 	test "$(json_get r.json "j[\"wants\"][0]")" = "{\"product\": \"ALPHA/01\", \"seller\": null}" &&
-	test "$(json_get r.json "j[\"wants\"][1:]")" = "[{\"product\": \"ALPHA/01\", \"seller\": \"robot1\"}]" &&
+	test "$(json_get r.json "j[\"wants\"][1:]")" = "[{\"product\": \"$best\", \"seller\": \"robot1\"}]" &&
 	test "$(json_get r.json "j[\"states\"][\"advising\"][\"bytes_received\"] > 0")" = true
 '
 
