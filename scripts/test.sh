@@ -4,7 +4,7 @@
 # xmap again with AddressSanitizer and UndefinedBehaviorSanitizer and runs the unit tests, the
 # replays and every shell (end-to-end) test under them (README, "Reliability"). The shell
 # tests run only there: the sanitized tree runs the same commands and checks more, and a second
-# run of them in the normal tree cost CI about 8 minutes. Installs the Debian packages it needs
+# run of them in the normal tree cost CI about 5 minutes. Installs the Debian packages it needs
 # first. CI runs exactly this. XMAP_SKIP_SANITIZERS=1 skips the second tree and runs every test
 # in the normal one.
 set -euo pipefail
