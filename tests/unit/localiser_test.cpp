@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include <gtest/gtest.h>
 #include <opencv2/calib3d.hpp>
@@ -449,6 +450,81 @@ TEST(Localiser, EbnRecordsTheAppearanceScoreOfANewExperience) {
     EXPECT_GT(ins.node.quality.at("appearance"), 0.0);
     EXPECT_LE(ins.node.quality.at("appearance"), 1.0);
   }
+}
+
+// A robot's map of one foray by EBN from nothing (bench_localise's merge section): the new
+// nodes, canonical, with their ground truth.
+std::vector<Node> robot_map(const char* street, const char* condition, uint64_t plan_seed, uint64_t seed,
+                            const char* agent, ExperienceOptions eo = {}) {
+  std::vector<Node> out;
+  auto made = world::World::make({});
+  EXPECT_TRUE(made.ok()) << made.status().message();
+  if (!made.ok()) return out;
+  world::World w = std::move(made).value();
+  world::Renderer r(w);
+  Intrinsics k;
+  k.fx = r.camera().fx, k.fy = r.camera().fy, k.cx = r.camera().cx, k.cy = r.camera().cy;
+  k.calibrated = true;
+  world::ForayOptions o;
+  o.street = street, o.condition = condition, o.seed = plan_seed;
+  auto plan = world::plan_foray(w, o);
+  EXPECT_TRUE(plan.ok());
+  if (!plan.ok()) return out;
+  Localiser none(vocabulary(), FeatureParams{}, LocaliserParams{});
+  eo.agent = agent;
+  eo.seed = seed;
+  Foray foray(none, eo);
+  for (size_t i = 0; i < plan->frames.size(); ++i) {
+    cv::Mat depth;
+    cv::Mat g = r.render(*plan, i, &depth);
+    ForayFrame fr;
+    fr.view = none.make_view(g, k, &depth, nullptr);
+    fr.name = std::to_string(i);
+    if (i) fr.odometry = plan->frames[i].odometry;
+    fr.product = plan->frames[i].product;
+    fr.time = double(i);
+    set_truth(fr.quality, plan->frames[i].world_from_camera);
+    foray.step(std::move(fr));
+  }
+  for (auto& ins : foray.patch().inserts) {
+    Node n = ins.node;
+    EXPECT_TRUE(canonicalize(n).ok());
+    out.push_back(std::move(n));
+  }
+  return out;
+}
+
+// Metres between a relative pose and the one ground truth gives.
+double truth_error(const Node& from, const Node& to, const Pose& to_in_from) {
+  Pose t = compose(inverse(*truth_of(from.quality)), *truth_of(to.quality));
+  return (to_in_from.translation - t.translation).norm();
+}
+
+// The edges between a map's own nodes that are more than 1 m off ground truth.
+size_t bad_edges(const std::vector<Node>& nodes) {
+  std::map<Uuid, const Node*> by_id;
+  for (const Node& n : nodes) by_id[n.id] = &n;
+  size_t bad = 0;
+  for (const Node& n : nodes)
+    for (const Edge& e : n.edges)
+      if (auto it = by_id.find(e.to); it != by_id.end()) bad += truth_error(n, *it->second, e.pose) > 1.0;
+  return bad;
+}
+
+// A robot driving a new street follows its own new experiences, and a look-alike of the last
+// one (the same window grid 9 m on, seen from 2 m) once put it 9 m behind where it was: the
+// next new node's edge was 9 m wrong, and the robot's own map then refused the true places
+// along it (bench_localise: driving the next foray against that map localised 74.6% of its
+// frames). Gated by odometry like a localisation against the map, no edge is off.
+TEST(Localiser, EbnGatesTheRobotFollowingItsOwnNewExperiences) {
+  ASSERT_TRUE(vocabulary());
+  std::vector<Node> gated = robot_map("ST-ANNES", "day", 11, 21, "robot-a");
+  ExperienceOptions ungated;
+  ungated.gate_reach = -1;  // no gate at all
+  std::vector<Node> before = robot_map("ST-ANNES", "day", 11, 21, "robot-a", ungated);
+  ASSERT_GT(gated.size(), 10u);
+  EXPECT_EQ(bad_edges(gated), 0u);
+  EXPECT_GE(bad_edges(before), 1u) << "the foray no longer meets the look-alike this test is about";
 }
 
 }  // namespace

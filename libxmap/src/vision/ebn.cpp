@@ -69,6 +69,7 @@ FrameOutcome Foray::step(ForayFrame frame) {
   anchor_from_current_ = compose(anchor_from_current_, out.odometry);
   last_from_current_ = compose(last_from_current_, out.odometry);
   since_localised_ += out.travelled;
+  since_anchor_ += out.travelled;
 
   std::vector<Uuid> prior, prior_own;
   if (anchor_) {
@@ -84,18 +85,16 @@ FrameOutcome Foray::step(ForayFrame frame) {
     }
   }
   std::function<bool(const Uuid&, const Pose&)> gate;
-  if (last_ && since_localised_ <= opt_.gate_reach) {
-    gate = [&](const Uuid& m, const Pose& current_in_m) {
-      std::optional<Pose> last_to_m = loc_.relative_pose(*last_, m, opt_.gate_hops);
-      if (!last_to_m) return true;  // nothing to compare with
-      Pose predicted = compose(*last_to_m, current_in_m);
-      double off = (predicted.translation - last_from_current_.translation).norm();
-      return off <= opt_.gate_error + opt_.gate_drift * since_localised_;
-    };
-  }
+  if (last_) gate = gate_from(loc_, *last_, last_from_current_, since_localised_);
   out.localisation = loc_.localise(frame.view, prior, gate);
   Localisation own;
-  if (!out.localisation.ok && own_.size()) own = own_.localise(frame.view, prior_own);
+  // The robot following itself is gated too, from the node it was last at: a look-alike of
+  // its own last experience would give the next new node an edge metres wrong, and the map
+  // would keep it (a robot's own map then refuses true localisations along that edge).
+  if (!out.localisation.ok && own_.size())
+    own = own_.localise(frame.view, prior_own,
+                        anchor_ ? gate_from(own_, *anchor_, anchor_from_current_, since_anchor_)
+                                : std::function<bool(const Uuid&, const Pose&)>{});
   if (out.localisation.ok) {
     const Uuid m = out.localisation.node;
     out.node = m;
@@ -116,6 +115,7 @@ FrameOutcome Foray::step(ForayFrame frame) {
     }
     anchor_ = m;
     anchor_from_current_ = out.localisation.pose;
+    since_anchor_ = 0;
     last_ = m;
     last_from_current_ = out.localisation.pose;
     dropouts_.push_back(since_localised_);
@@ -125,6 +125,7 @@ FrameOutcome Foray::step(ForayFrame frame) {
     out.node = own.node;
     anchor_ = own.node;
     anchor_from_current_ = own.pose;
+    since_anchor_ = 0;
   } else if (opt_.record && frame.view.features.count() >= loc_.params().min_inliers) {
     Node n;
     n.id = new_id();
@@ -161,11 +162,25 @@ FrameOutcome Foray::step(ForayFrame frame) {
     added_.push_back(std::move(n));
     anchor_ = out.node;
     anchor_from_current_ = Pose{};
+    since_anchor_ = 0;
     // Recording an experience is not a localisation: the drop-out runs on.
   }
   out.dropout = since_localised_;
   outcomes_.push_back(out);
   return out;
+}
+
+std::function<bool(const Uuid&, const Pose&)> Foray::gate_from(const Localiser& graph, const Uuid& reference,
+                                                             const Pose& reference_from_current,
+                                                             double driven) const {
+  if (driven > opt_.gate_reach) return {};
+  return [this, &graph, reference, reference_from_current, driven](const Uuid& m, const Pose& current_in_m) {
+    std::optional<Pose> reference_to_m = graph.relative_pose(reference, m, opt_.gate_hops);
+    if (!reference_to_m) return true;  // nothing to compare with
+    Pose predicted = compose(*reference_to_m, current_in_m);
+    double off = (predicted.translation - reference_from_current.translation).norm();
+    return off <= opt_.gate_error + opt_.gate_drift * driven;
+  };
 }
 
 PatchInput Foray::patch() const {

@@ -51,7 +51,8 @@ struct ExperienceOptions {
   // The odometry gate: within `gate_reach` metres of the last localisation, a localisation at
   // a node the graph joins to it (within `gate_hops` edges) must agree with odometry to
   // `gate_error` metres plus `gate_drift` of the distance driven; a look-alike place down the
-  // street does not. Perceptual aliasing is the case it is for.
+  // street does not. Perceptual aliasing is the case it is for. The robot following its own
+  // new experiences is gated the same way, from the node it was last at.
   double gate_reach = 40, gate_error = 2.0, gate_drift = 0.05;
   size_t gate_hops = 8;
   bool record = true;  // false: localise only (xmap localise)
@@ -78,6 +79,10 @@ class Foray {
 
  private:
   Uuid new_id();
+  // The odometry gate from `reference` in `graph`, the current frame's pose in its frame by
+  // odometry and the metres driven since; none beyond the gate's reach.
+  std::function<bool(const Uuid&, const Pose&)> gate_from(const Localiser& graph, const Uuid& reference,
+                                                          const Pose& reference_from_current, double driven) const;
 
   const Localiser& loc_;
   Localiser own_;
@@ -90,6 +95,7 @@ class Foray {
   std::optional<View> previous_;
   std::optional<Uuid> anchor_;  // the node the robot was last at
   Pose anchor_from_current_;    // the current frame's pose in the anchor's frame
+  double since_anchor_ = 0;     // metres driven since
   double since_localised_ = 0;
   // The odometry gate: the map node last localised against and the current frame's pose in
   // its frame by odometry since.
