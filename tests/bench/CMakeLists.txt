@@ -33,5 +33,5 @@ target_compile_definitions(bench_localise PRIVATE
 add_dependencies(bench_localise default_vocabulary)
 # At a tiny size, so that it keeps building and running (a missed target, exit 1, is accepted).
 add_test(NAME bench-localise-smoke
-  COMMAND bash -c "\"$0\" 2 100 300; rc=$?; test $rc -le 1" $<TARGET_FILE:bench_localise>)
+  COMMAND bash -c "\"$0\" 2 100 300 1; rc=$?; test $rc -le 1" $<TARGET_FILE:bench_localise>)
 set_tests_properties(bench-localise-smoke PROPERTIES TIMEOUT 600)

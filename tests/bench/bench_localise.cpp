@@ -5,13 +5,16 @@
 //   speed  end to end (extract + query + verify) at 640x480, 1000 ORB features, pipelined on
 //          every core: frames per second and milliseconds per stage (target >= 64 fps)
 //   scale  localisation time against a map of N1 nodes and of N2 nodes (target t2/t1 <= 2)
-//   merge  Γ_M with this localiser on two robots' forays of one street: precision and recall
-//          of its pairs against ground truth, and the merged map against either robot's alone
-// Usage: bench_localise [FORAYS [N1 [N2]]] [--keep]; defaults 10 1000 20000. Prints PASS/FAIL.
+//   merge  Γ_M with this localiser on two robots' forays of each of nine streets: precision
+//          and recall of its pairs against ground truth, and the merged map against either
+//          robot's alone
+// Usage: bench_localise [FORAYS [N1 [N2 [STREETS]]]] [--keep]; defaults 10 1000 20000 9 (STREETS:
+// the merge section's, of nine). Prints PASS/FAIL.
 #include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <iterator>
 #include <fstream>
 #include <map>
 #include <thread>
@@ -150,12 +153,161 @@ ForayResult drive(const Localiser& map, const std::map<Uuid, Node>& known, const
   return r;
 }
 
+
+struct MergeFigures {
+  size_t a_nodes = 0, b_nodes = 0, bad_edges = 0, candidates = 0, pairs = 0, correct = 0, truth_pairs = 0,
+         found = 0, live = 0, next = 0, lost = 0, lost_superseded = 0;
+  size_t reloc[3] = {0, 0, 0}, driving[3] = {0, 0, 0};  // frames of the next foray: a, b, the merge
+  double pct(size_t k) const { return next ? 100.0 * double(k) / double(next) : 0; }
+  double precision() const { return pairs ? double(correct) / double(pairs) : 1.0; }
+  double recall() const { return truth_pairs ? double(found) / double(truth_pairs) : 1.0; }
+  void add(const MergeFigures& o) {
+    a_nodes += o.a_nodes, b_nodes += o.b_nodes, bad_edges += o.bad_edges, candidates += o.candidates;
+    pairs += o.pairs, correct += o.correct, truth_pairs += o.truth_pairs, found += o.found, live += o.live;
+    next += o.next, lost += o.lost, lost_superseded += o.lost_superseded;
+    for (int i = 0; i < 3; ++i) reloc[i] += o.reloc[i], driving[i] += o.driving[i];
+  }
+};
+
+// The edges between a foray's own nodes that are more than 1 m off ground truth: what a false
+// localisation of the robot against its own last experience leaves in its map.
+size_t bad_edges(const std::vector<Node>& nodes) {
+  std::map<Uuid, const Node*> by_id;
+  for (const Node& n : nodes) by_id[n.id] = &n;
+  size_t bad = 0;
+  for (const Node& n : nodes)
+    for (const Edge& e : n.edges) {
+      auto it = by_id.find(e.to);
+      if (it == by_id.end()) continue;
+      Pose t = compose(inverse(truth_of(n)), truth_of(*it->second));
+      bad += (e.pose.translation - t.translation).norm() > 1.0;
+    }
+  return bad;
+}
+
+// Two robots drive `street` (day, dusk) by EBN from nothing; Γ_M with the localiser merges
+// their maps in a scratch repository (the real merge); a third foray (overcast) localises
+// against a's map, b's and the merge.
+MergeFigures merge_street(const world::World& w, const world::Renderer& renderer,
+                          const std::shared_ptr<const Vocabulary>& vocab, const std::string& street, uint64_t seed,
+                          bool keep) {
+  MergeFigures out;
+  Localiser none(vocab, FeatureParams{}, LocaliserParams{});
+  std::map<Uuid, Node> nobody;
+  world::ForayOptions oa, ob, oc;
+  oa.street = ob.street = oc.street = street;
+  oa.condition = "day";
+  oa.seed = seed;
+  ob.condition = "dusk";
+  ob.seed = seed + 1;
+  oc.condition = "overcast";
+  oc.seed = seed + 2;
+  ForayResult a = drive(none, nobody, make_frames(w, renderer, none, oa), "robot-a", seed + 10, true);
+  ForayResult b = drive(none, nobody, make_frames(w, renderer, none, ob), "robot-b", seed + 11, true);
+  out.a_nodes = a.nodes.size();
+  out.b_nodes = b.nodes.size();
+  out.bad_edges = bad_edges(a.nodes) + bad_edges(b.nodes);
+  auto matcher = make_localiser_matcher(vocab);
+  MatcherStats st;
+  auto pairs = need(matcher->match(a.nodes, b.nodes, &st), "match");
+  out.candidates = st.candidates;
+  out.pairs = pairs.size();
+  for (const MatchPair& m : pairs) {
+    const Node &na = a.nodes[m.a], &nb = b.nodes[m.b];
+    const Node& small_n = na.id < nb.id ? na : nb;
+    const Node& great_n = na.id < nb.id ? nb : na;
+    Pose est = compose(truth_of(small_n), m.pose);
+    bool ok = pose_ok(est, truth_of(great_n));
+    out.correct += ok;
+    if (!ok) {
+      Verification v = verify(node_view(great_n, *vocab, LocaliserParams{}), node_view(small_n, *vocab, LocaliserParams{}),
+                              LocaliserParams{});
+      fmt::print("  {} false pair: {} inliers of {} matches, score {:.3f}, pose {:.1f} m apart where the nodes are "
+                 "{:.1f} m apart\n",
+                 street, m.inliers, v.matches, m.score, m.pose.translation.norm(),
+                 (truth_of(small_n).translation - truth_of(great_n).translation).norm());
+    }
+  }
+  // Pairs ground truth says show one place: within 2 m and 10° (the localiser's own
+  // tolerance), so that both nodes see mostly the same facades.
+  for (size_t i = 0; i < a.nodes.size(); ++i)
+    for (size_t j = 0; j < b.nodes.size(); ++j) {
+      if (!pose_ok(truth_of(a.nodes[i]), truth_of(b.nodes[j]))) continue;
+      ++out.truth_pairs;
+      for (const MatchPair& m : pairs) out.found += m.a == i && m.b == j;
+    }
+
+  // The merged map, made by the real merge in a scratch repository.
+  bench::TempDir tmp(keep);
+  InitOptions io;
+  std::ifstream vin(XMAP_DEFAULT_VOCABULARY, std::ios::binary);
+  io.vocabulary.assign((std::istreambuf_iterator<char>(vin)), std::istreambuf_iterator<char>());
+  io.format.features = FeatureParams{}.serialize();
+  Repository repo = need(Repository::init(tmp / "r", io), "init");
+  repo.set_durable(false);
+  Oid root = need(repo.head(), "head");
+  auto record = [&](const std::string& ref, const std::vector<Node>& nodes) {
+    if (Status rs = repo.update_ref_for_test(ref, root); !rs.ok()) throw bench::Error(rs.message());
+    repo.use_branch(ref);
+    PatchInput p;
+    size_t line = 1;
+    for (const Node& n : nodes) p.inserts.push_back({n, line++});
+    PatchOptions po;
+    po.agent = ref.substr(11);
+    po.time = 1;
+    need(record_patch(repo, p, "bench", po), "record");
+  };
+  record("refs/heads/robot-a", a.nodes);
+  record("refs/heads/robot-b", b.nodes);
+  Oid theirs = need(repo.head(), "head b");
+  repo.use_branch("refs/heads/robot-a");
+  MergeOptions mo;
+  mo.matcher = matcher.get();
+  mo.commit.agent = "robot-a";
+  mo.commit.time = 2;
+  need(merge_into_head(repo, theirs, mo), "merge");
+  Oid state = need(repo.read_commit(need(repo.head(), "head")), "commit").tree;
+  Localiser la(vocab, FeatureParams{}, LocaliserParams{}), lb(vocab, FeatureParams{}, LocaliserParams{}),
+      lm(vocab, FeatureParams{}, LocaliserParams{});
+  for (const Node& n : a.nodes) la.add(n);
+  for (const Node& n : b.nodes) lb.add(n);
+  Status s = repo.for_each(state, EntryKind::node, [&](const Uuid&, const Oid& blob) -> Status {
+    XMAP_ASSIGN(Node n, repo.read_node(blob));
+    lm.add(n);
+    ++out.live;
+    return Status::Ok();
+  });
+  if (!s.ok()) throw bench::Error(s.message());
+  auto next = make_frames(w, renderer, none, oc);
+  out.next = next.size();
+  const Localiser* maps[3] = {&la, &lb, &lm};
+  for (int k = 0; k < 3; ++k) {
+    ExperienceOptions eo;
+    eo.record = false;
+    Foray fo(*maps[k], eo);
+    for (size_t i = 0; i < next.size(); ++i) {
+      Localisation l = maps[k]->localise(next[i].view);
+      out.reloc[k] += l.ok;
+      if (k == 0 && l.ok && !lm.localise(next[i].view).ok) {
+        ++out.lost;  // a's map localised the frame, the merge does not
+        out.lost_superseded += !lm.contains(l.node);
+      }
+      ForayFrame f;
+      f.view = next[i].view;
+      if (i) f.odometry = next[i].odometry;
+      out.driving[k] += fo.step(std::move(f)).localisation.ok;
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   try {
-    bench::Args args = bench::parse_args(argc, argv, "bench_localise [FORAYS [N1 [N2]]] [--keep]", 3);
+    bench::Args args = bench::parse_args(argc, argv, "bench_localise [FORAYS [N1 [N2 [STREETS]]]] [--keep]", 4);
     const size_t forays = args.size(0, 10), n1 = args.size(1, 1000), n2 = args.size(2, 20000);
+    const size_t street_count = args.size(3, 9);
     bool pass = true;
     auto vocab = load_vocabulary();
     auto t0 = Clock::now();
@@ -387,116 +539,47 @@ int main(int argc, char** argv) {
       pass &= ratio <= 2.0;
     }
 
-    // ---- merge: two robots, one street, Γ_M with this localiser
+    // ---- merge: two robots on each street, Γ_M with this localiser
     {
-      fmt::print("\n## merge: two robots' forays of {} under Γ_M with the localiser\n", street);
-      Localiser none(vocab, FeatureParams{}, LocaliserParams{});
-      std::map<Uuid, Node> nobody;
-      world::ForayOptions oa, ob, oc;
-      oa.street = ob.street = oc.street = street;
-      oa.condition = "day";
-      oa.seed = 11;
-      ob.condition = "dusk";
-      ob.seed = 12;
-      oc.condition = "overcast";
-      oc.seed = 13;
-      ForayResult a = drive(none, nobody, make_frames(w, renderer, none, oa), "robot-a", 21, true);
-      ForayResult b = drive(none, nobody, make_frames(w, renderer, none, ob), "robot-b", 22, true);
-      auto matcher = make_localiser_matcher(vocab);
-      MatcherStats st;
-      auto pairs = need(matcher->match(a.nodes, b.nodes, &st), "match");
-      size_t correct = 0;
-      for (const MatchPair& m : pairs) {
-        const Node &na = a.nodes[m.a], &nb = b.nodes[m.b];
-        const Node& small_n = na.id < nb.id ? na : nb;
-        const Node& great_n = na.id < nb.id ? nb : na;
-        correct += pose_ok(compose(truth_of(small_n), m.pose), truth_of(great_n));
+      // LocaliserParams::pair_inlier_ratio was chosen on the first five streets; the other
+      // four were held out until then, and are reported apart.
+      const char* streets[] = {"ST-ANNES", "BEVINGTON", "RHODES",  "BLACKHALL", "TRINITY",
+                               "OBSERVATORY", "ORI", "BROAD", "MATERIALS"};
+      const size_t chosen_on = 5;
+      fmt::print("\n## merge: two robots' forays of a street (day, dusk) under Γ_M with the localiser; the next "
+                 "foray (overcast) against robot a's map, b's and the merge\n");
+      fmt::print("street      nodes a+b  bad edges  candidates pairs correct  truth found  live   "
+                 "relocalising a/b/merge      driving a/b/merge\n");
+      MergeFigures sets[2];
+      for (size_t i = 0; i < std::size(streets); ++i) {
+        if (i >= street_count) break;
+        MergeFigures m = merge_street(w, renderer, vocab, streets[i], 11 + 3 * i, args.keep);
+        fmt::print("{:11} {:4}+{:<4} {:9} {:11} {:5} {:7} {:6} {:5} {:5}   {:5.1f} {:5.1f} {:5.1f} %      {:5.1f} "
+                   "{:5.1f} {:5.1f} %\n",
+                   streets[i], m.a_nodes, m.b_nodes, m.bad_edges, m.candidates, m.pairs, m.correct, m.truth_pairs,
+                   m.found, m.live, m.pct(m.reloc[0]), m.pct(m.reloc[1]), m.pct(m.reloc[2]), m.pct(m.driving[0]),
+                   m.pct(m.driving[1]), m.pct(m.driving[2]));
+        sets[i >= chosen_on].add(m);
       }
-      // Pairs ground truth says show one place: within 2 m and 10° (the localiser's own
-      // tolerance), so that both nodes see mostly the same facades.
-      size_t truth_pairs = 0, found = 0;
-      for (size_t i = 0; i < a.nodes.size(); ++i)
-        for (size_t j = 0; j < b.nodes.size(); ++j) {
-          if (!pose_ok(truth_of(a.nodes[i]), truth_of(b.nodes[j]))) continue;
-          ++truth_pairs;
-          for (const MatchPair& m : pairs) found += m.a == i && m.b == j;
-        }
-      double precision = pairs.empty() ? 1.0 : double(correct) / double(pairs.size());
-      double recall = truth_pairs ? double(found) / double(truth_pairs) : 1.0;
-      fmt::print("robot a {} nodes, robot b {} nodes; {} candidates, {} pairs accepted, {} correct\n", a.nodes.size(),
-                 b.nodes.size(), st.candidates, pairs.size(), correct);
-      fmt::print("precision {:.1f}% (target >= 99%), recall {:.1f}% of {} pairs within 2 m / 10 degrees\n",
-                 100 * precision, 100 * recall, truth_pairs);
-      pass &= precision >= 0.99;
-
-      // The merged map, made by the real merge in a scratch repository.
-      bench::TempDir tmp(args.keep);
-      InitOptions io;
-      std::ifstream vin(XMAP_DEFAULT_VOCABULARY, std::ios::binary);
-      io.vocabulary.assign((std::istreambuf_iterator<char>(vin)), std::istreambuf_iterator<char>());
-      io.format.features = FeatureParams{}.serialize();
-      Repository repo = need(Repository::init(tmp / "r", io), "init");
-      repo.set_durable(false);
-      Oid root = need(repo.head(), "head");
-      auto record = [&](const std::string& ref, const std::vector<Node>& nodes) {
-        if (Status rs = repo.update_ref_for_test(ref, root); !rs.ok()) throw bench::Error(rs.message());
-        repo.use_branch(ref);
-        PatchInput p;
-        size_t line = 1;
-        for (const Node& n : nodes) p.inserts.push_back({n, line++});
-        PatchOptions po;
-        po.agent = ref.substr(11);
-        po.time = 1;
-        need(record_patch(repo, p, "bench", po), "record");
-      };
-      record("refs/heads/robot-a", a.nodes);
-      record("refs/heads/robot-b", b.nodes);
-      Oid theirs = need(repo.head(), "head b");
-      repo.use_branch("refs/heads/robot-a");
-      MergeOptions mo;
-      mo.matcher = matcher.get();
-      mo.commit.agent = "robot-a";
-      mo.commit.time = 2;
-      MergeResult mr = need(merge_into_head(repo, theirs, mo), "merge");
-      Oid state = need(repo.read_commit(need(repo.head(), "head")), "commit").tree;
-      Localiser la(vocab, FeatureParams{}, LocaliserParams{}), lb(vocab, FeatureParams{}, LocaliserParams{}),
-          lm(vocab, FeatureParams{}, LocaliserParams{});
-      for (const Node& n : a.nodes) la.add(n);
-      for (const Node& n : b.nodes) lb.add(n);
-      size_t live = 0;
-      Status s = repo.for_each(state, EntryKind::node, [&](const Uuid&, const Oid& blob) -> Status {
-        XMAP_ASSIGN(Node n, repo.read_node(blob));
-        lm.add(n);
-        ++live;
-        return Status::Ok();
-      });
-      if (!s.ok()) throw bench::Error(s.message());
-      auto next = make_frames(w, renderer, none, oc);
-      auto rate = [&](const Localiser& l) {
-        size_t ok = 0;
-        for (const Frame& f : next) ok += l.localise(f.view).ok;
-        return double(ok) / double(next.size());
-      };
-      auto drive_rate = [&](const Localiser& l) {
-        ExperienceOptions eo;
-        eo.record = false;
-        Foray fo(l, eo);
-        size_t ok = 0;
-        for (size_t i = 0; i < next.size(); ++i) {
-          ForayFrame f;
-          f.view = next[i].view;
-          if (i) f.odometry = next[i].odometry;
-          ok += fo.step(std::move(f)).localisation.ok;
-        }
-        return double(ok) / double(next.size());
-      };
-      fmt::print("driving the next foray: {:.1f}% against a, {:.1f}% against b, {:.1f}% against the merge\n",
-                 100 * drive_rate(la), 100 * drive_rate(lb), 100 * drive_rate(lm));
-      double ra = rate(la), rb = rate(lb), rm = rate(lm);
-      fmt::print("merged: {} live nodes ({} superseded); the next foray ({}) localises {:.1f}% against a, {:.1f}% "
-                 "against b, {:.1f}% against the merge\n",
-                 live, mr.stats.superseded, oc.condition, 100 * ra, 100 * rb, 100 * rm);
-      pass &= rm >= std::max(ra, rb);
+      MergeFigures all = sets[0];
+      all.add(sets[1]);
+      const char* names[3] = {"the first five streets", "the four held out", "all nine"};
+      const MergeFigures* figures[3] = {&sets[0], &sets[1], &all};
+      for (int k = 0; k < 3; ++k) {
+        const MergeFigures& f = *figures[k];
+        fmt::print("{}: {} pairs, {} correct: precision {:.1f}%; recall {:.1f}% of {} pairs within 2 m / 10 degrees; "
+                   "{} map edges more than 1 m off; the next foray relocalising {:.1f}% / {:.1f}% / {:.1f}% "
+                   "(a / b / merge), driving {:.1f}% / {:.1f}% / {:.1f}%; of the {} frames a localises and the merge "
+                   "does not, a's node was superseded at {}\n",
+                   names[k], f.pairs, f.correct, 100 * f.precision(), 100 * f.recall(), f.truth_pairs, f.bad_edges,
+                   f.pct(f.reloc[0]), f.pct(f.reloc[1]), f.pct(f.reloc[2]), f.pct(f.driving[0]), f.pct(f.driving[1]),
+                   f.pct(f.driving[2]), f.lost, f.lost_superseded);
+      }
+      fmt::print("targets: precision >= 99%: {}; the merge localises the next foray at least as well as either map "
+                 "alone: {}\n",
+                 all.precision() >= 0.99 ? "yes" : "no",
+                 all.reloc[2] >= std::max(all.reloc[0], all.reloc[1]) ? "yes" : "no");
+      pass &= all.precision() >= 0.99 && all.reloc[2] >= std::max(all.reloc[0], all.reloc[1]);
     }
     fmt::print("\n{}\n", pass ? "PASS" : "FAIL");
     return pass ? bench::kExitPass : bench::kExitFail;

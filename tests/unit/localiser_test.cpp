@@ -527,5 +527,32 @@ TEST(Localiser, EbnGatesTheRobotFollowingItsOwnNewExperiences) {
   EXPECT_GE(bad_edges(before), 1u) << "the foray no longer meets the look-alike this test is about";
 }
 
+// Γ_M has no odometry between two robots, and a look-alike facade verifies by PnP with a
+// pose in the same place: 32 inliers of 81 ratio-test matches, for nodes 9.8 m apart, in
+// these two forays. Pairs need pair_inlier_ratio of their matches to be inliers.
+TEST(Localiser, MatcherRefusesLookAlikePairs) {
+  auto vocab = vocabulary();
+  ASSERT_TRUE(vocab);
+  std::vector<Node> a = robot_map("ST-ANNES", "day", 11, 21, "robot-a");
+  std::vector<Node> b = robot_map("ST-ANNES", "dusk", 12, 22, "robot-b");
+  ASSERT_GT(a.size(), 10u);
+  ASSERT_GT(b.size(), 10u);
+  auto off = [&](const MatchPair& m) {
+    const Node &x = a[m.a], &y = b[m.b];
+    return x.id < y.id ? truth_error(x, y, m.pose) : truth_error(y, x, m.pose);
+  };
+  LocaliserParams any_ratio;
+  any_ratio.pair_inlier_ratio = 0;
+  auto loose = make_localiser_matcher(vocab, any_ratio)->match(a, b, nullptr);
+  auto strict = make_localiser_matcher(vocab)->match(a, b, nullptr);
+  ASSERT_TRUE(loose.ok());
+  ASSERT_TRUE(strict.ok());
+  size_t false_loose = 0;
+  for (const MatchPair& m : *loose) false_loose += off(m) > 2.0;
+  EXPECT_GE(false_loose, 1u) << "the forays no longer meet the look-alike this test is about";
+  ASSERT_GE(strict->size(), 10u);
+  for (const MatchPair& m : *strict) EXPECT_LE(off(m), 2.0) << "pair " << m.a << " " << m.b;
+}
+
 }  // namespace
 }  // namespace xmap::vision

@@ -624,6 +624,7 @@ class LocaliserMatcher final : public Matcher {
       Verification v = verify(vg, vs, p_);
       if (v.inliers < p_.min_inliers) return;
       if (v.metric && !(v.pose.translation.norm() <= p_.same_place)) return;
+      if (float(v.inliers) < p_.pair_inlier_ratio * float(v.matches)) return;
       MatchPair m;
       m.a = c.a;
       m.b = c.b;

@@ -84,6 +84,14 @@ struct LocaliserParams {
   // lost to EBN (README, case study 3). Half of max_offset: a frame within it of the superseded
   // node is within max_offset of the one kept. Non-metric poses are not bounded.
   float same_place = 4.0f;  // metres
+  // Γ_M's pair also needs this share of its ratio-test matches to be inliers. A look-alike
+  // facade down the street (the world's repeated window grids) passes PnP with 30-40 inliers
+  // of 80-90 matches, the rest of the view disagreeing; frames of one place agree far more.
+  // bench_localise's merge section measured, on ST-ANNES, BEVINGTON, RHODES, BLACKHALL and
+  // TRINITY: look-alike pairs 0.40 and 0.43, true pairs 0.54 and above; the value was chosen
+  // there and then checked on four other streets (README). A localisation does not use it:
+  // EBN's odometry gate refuses its look-alikes, and Γ_M has no odometry between two robots.
+  float pair_inlier_ratio = 0.5f;
 };
 
 // Whether two products are within `hops` street blocks of each other ("NAME/NN" labels), or
