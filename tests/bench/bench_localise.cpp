@@ -492,14 +492,17 @@ int main(int argc, char** argv) {
       o.seed = 777;
       auto queries = make_frames(w, renderer, map, o);
       double qms = 0, vms = 0;
+      size_t verified = 0;
       auto time_on = [&](const Localiser& l, size_t* ok) {
         qms = vms = 0;
+        verified = 0;
         auto t = Clock::now();
         for (const Frame& q : queries) {
           Localisation loc = l.localise(q.view);
           *ok += loc.ok;
           qms += loc.timing.query_ms;
           vms += loc.timing.verify_ms;
+          verified += loc.candidates;
         }
         return since(t) / double(queries.size());
       };
@@ -508,10 +511,13 @@ int main(int argc, char** argv) {
       ok1 = 0;
       double s1 = time_on(small, &ok1);
       double q1 = qms, v1 = vms;
+      size_t c1 = verified;
       double s2 = time_on(big, &ok2);
-      fmt::print("query {:.2f} / {:.2f} ms, verify {:.2f} / {:.2f} ms a frame (small / big)\n",
-                 q1 / double(queries.size()), qms / double(queries.size()), v1 / double(queries.size()),
-                 vms / double(queries.size()));
+      const double nq = double(queries.size());
+      fmt::print("query {:.2f} / {:.2f} ms, verify {:.2f} / {:.2f} ms a frame (small / big); candidates verified "
+                 "{:.2f} / {:.2f} a frame, {:.2f} / {:.2f} ms each\n",
+                 q1 / nq, qms / nq, v1 / nq, vms / nq, double(c1) / nq, double(verified) / nq,
+                 c1 ? v1 / double(c1) : 0.0, verified ? vms / double(verified) : 0.0);
       // Driving: the same frames as a foray (EBN without recording), so the last node and its
       // neighbours are verified first and the index serves only when they fail.
       auto drive_time = [&](const Localiser& l, size_t* ok) {
