@@ -21,6 +21,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <numeric>
@@ -485,30 +486,27 @@ struct Runs {
 };
 
 void install_board(net::Server& server, const std::shared_ptr<Runs>& runs) {
-  auto parse = [](const net::Request& r) -> Result<json> { return net::parse_json(r.body); };
-  // The current run's board, or the reason a request is not for it.
-  auto board_of = [runs](const json& j) -> std::pair<std::shared_ptr<RunBoard>, std::string> {
-    auto rb = runs->get();
-    std::string run = j.value("run", "");
-    if (run != rb->id)
-      return {nullptr, fmt::format("the board is running '{}', not '{}' (a robot of another run?)", rb->id, run)};
-    return {rb, ""};
+  using RunHandler = std::function<Result<net::Reply>(RunBoard&, const json&)>;
+  // A request of the current run goes to `f` with its board; one of another run (a robot left
+  // over from it) is refused with the reason.
+  auto on_run = [&server, runs](const char* path, size_t max_body, RunHandler f) {
+    server.handle("POST", path, max_body, [runs, f = std::move(f)](const net::Request& r) -> Result<net::Reply> {
+      XMAP_ASSIGN(json j, net::parse_json(r.body));
+      std::shared_ptr<RunBoard> rb = runs->get();
+      std::string run = j.value("run", "");
+      if (run != rb->id)
+        return board_reply(
+            {{"error", fmt::format("the board is running '{}', not '{}' (a robot of another run?)", rb->id, run)}});
+      return f(*rb, j);
+    });
   };
-  server.handle("POST", kPathJoin, 1 << 20, [board_of, parse](const net::Request& r) -> Result<net::Reply> {
-    XMAP_ASSIGN(json j, parse(r));
-    auto [rb_ptr, wrong] = board_of(j);
-    if (!rb_ptr) return board_reply({{"error", wrong}});
-    RunBoard& rb = *rb_ptr;
+  on_run(kPathJoin, 1 << 20, [](RunBoard& rb, const json& j) -> Result<net::Reply> {
     std::lock_guard lock(rb.mu);
     auto it = rb.plans.find(j.value("robot", ""));
     if (it == rb.plans.end()) return board_reply({{"error", "no such robot in this run"}});
     return board_reply({{"ready", true}, {"plan", it->second}});
   });
-  server.handle("POST", kPathPeers, 1 << 20, [board_of, parse](const net::Request& r) -> Result<net::Reply> {
-    XMAP_ASSIGN(json j, parse(r));
-    auto [rb_ptr, wrong] = board_of(j);
-    if (!rb_ptr) return board_reply({{"error", wrong}});
-    RunBoard& rb = *rb_ptr;
+  on_run(kPathPeers, 1 << 20, [](RunBoard& rb, const json& j) -> Result<net::Reply> {
     std::lock_guard lock(rb.mu);
     rb.markets[j.value("robot", "")] = j.value("market", "");
     if (rb.markets.size() < rb.traders) return board_reply({{"ready", false}});
@@ -516,12 +514,8 @@ void install_board(net::Server& server, const std::shared_ptr<Runs>& runs) {
     for (const auto& [robot, address] : rb.markets) peers[robot] = address;
     return board_reply({{"ready", true}, {"peers", peers}});
   });
-  auto state_handler = [board_of, parse](bool entering) {
-    return [board_of, parse, entering](const net::Request& r) -> Result<net::Reply> {
-      XMAP_ASSIGN(json j, parse(r));
-      auto [rb_ptr, wrong] = board_of(j);
-      if (!rb_ptr) return board_reply({{"error", wrong}});
-      RunBoard& rb = *rb_ptr;
+  auto state_handler = [](bool entering) {
+    return [entering](RunBoard& rb, const json& j) -> Result<net::Reply> {
       if (!rb.board) return board_reply({{"error", "no run is under way"}});
       std::string robot = j.value("robot", ""), state = j.value("state", "");
       size_t k = j.value("semaphore", size_t(0));
@@ -536,13 +530,9 @@ void install_board(net::Server& server, const std::shared_ptr<Runs>& runs) {
       return board_reply({{"go", a.go}});
     };
   };
-  server.handle("POST", kPathEnter, 1 << 20, state_handler(true));
-  server.handle("POST", kPathExit, 64 << 20, state_handler(false));
-  server.handle("POST", kPathFinal, 1 << 20, [board_of, parse](const net::Request& r) -> Result<net::Reply> {
-    XMAP_ASSIGN(json j, parse(r));
-    auto [rb_ptr, wrong] = board_of(j);
-    if (!rb_ptr) return board_reply({{"error", wrong}});
-    RunBoard& rb = *rb_ptr;
+  on_run(kPathEnter, 1 << 20, state_handler(true));
+  on_run(kPathExit, 64 << 20, state_handler(false));
+  on_run(kPathFinal, 1 << 20, [](RunBoard& rb, const json& j) -> Result<net::Reply> {
     if (j.contains("served")) {
       std::lock_guard lock(rb.mu);
       rb.finals[j.value("robot", "")] = j["served"];
@@ -550,11 +540,7 @@ void install_board(net::Server& server, const std::shared_ptr<Runs>& runs) {
     }
     return board_reply({{"go", rb.board->finished()}});
   });
-  server.handle("POST", kPathFail, 1 << 20, [board_of, parse](const net::Request& r) -> Result<net::Reply> {
-    XMAP_ASSIGN(json j, parse(r));
-    auto [rb_ptr, wrong] = board_of(j);
-    if (!rb_ptr) return board_reply({{"error", wrong}});
-    RunBoard& rb = *rb_ptr;
+  on_run(kPathFail, 1 << 20, [](RunBoard& rb, const json& j) -> Result<net::Reply> {
     std::lock_guard lock(rb.mu);
     if (rb.failure.empty()) rb.failure = fmt::format("{}: {}", j.value("robot", "?"), j.value("error", "?"));
     return board_reply({{"go", true}});
