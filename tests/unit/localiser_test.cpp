@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 
 #include <gtest/gtest.h>
 #include <opencv2/calib3d.hpp>
@@ -270,6 +271,22 @@ TEST(Localiser, ProductNeighbourhoodBoundsTheMatchersPairs) {
 namespace xmap::vision {
 namespace {
 
+// Frame i of a planned foray as EBN takes it: rendered with depth, the planned (noisy)
+// odometry, its product, and its ground truth in the quality figures.
+ForayFrame foray_frame(const Localiser& loc, const world::Renderer& r, const world::Foray& plan, size_t i,
+                       const Intrinsics& k) {
+  cv::Mat depth;
+  cv::Mat g = r.render(plan, i, &depth);
+  ForayFrame fr;
+  fr.view = loc.make_view(g, k, &depth, nullptr);
+  fr.name = std::to_string(i);
+  if (i) fr.odometry = plan.frames[i].odometry;
+  fr.product = plan.frames[i].product;
+  fr.time = double(i);
+  set_truth(fr.quality, plan.frames[i].world_from_camera);
+  return fr;
+}
+
 // The street world repeats facade textures along a street, so a frame can look like a place a
 // few metres on. EBN's odometry gate must refuse those: the bench's ST-ANNES run (forays 1-5 of
 // bench_localise) had two false localisations in its fifth foray without it.
@@ -301,18 +318,9 @@ TEST(Localiser, OdometryGateRefusesLookAlikePlacesDownTheStreet) {
     eo.agent = "robot";
     eo.seed = 1000 + f;
     Foray foray(map, eo);
-    std::map<size_t, Pose> frame_truth;
     for (size_t i = 0; i < plan->frames.size(); ++i) {
-      cv::Mat depth;
-      cv::Mat g = r.render(*plan, i, &depth);
-      ForayFrame fr;
-      fr.view = map.make_view(g, k, &depth, nullptr);
-      fr.name = std::to_string(i);
-      if (i) fr.odometry = plan->frames[i].odometry;
-      fr.time = double(i);
       const Pose& t = plan->frames[i].world_from_camera;
-      set_truth(fr.quality, t);
-      FrameOutcome out = foray.step(std::move(fr));
+      FrameOutcome out = foray.step(foray_frame(map, r, *plan, i, k));
       if (out.added) truth[out.node] = t;
       if (!out.localisation.ok) continue;
       auto nt = truth.find(out.localisation.node);
@@ -332,6 +340,22 @@ TEST(Localiser, OdometryGateRefusesLookAlikePlacesDownTheStreet) {
   EXPECT_EQ(wrong, 0u) << "false localisations of " << judged;
 }
 
+// The street world (default options), for rendering forays.
+std::optional<world::World> street_world() {
+  auto made = world::World::make({});
+  EXPECT_TRUE(made.ok()) << made.status().message();
+  if (!made.ok()) return std::nullopt;
+  return std::move(made).value();
+}
+
+// The calibrated intrinsics of a renderer's camera.
+Intrinsics intrinsics_of(const world::Renderer& r) {
+  Intrinsics k;
+  k.fx = r.camera().fx, k.fy = r.camera().fy, k.cx = r.camera().cx, k.cy = r.camera().cy;
+  k.calibrated = true;
+  return k;
+}
+
 // Frames of one street-world foray, as nodes a robot would record (metric: depth gives points).
 struct StreetNodes {
   std::vector<Node> nodes;
@@ -340,18 +364,14 @@ struct StreetNodes {
 };
 StreetNodes street_nodes(const char* street, const char* condition, size_t frames, double spacing) {
   StreetNodes out;
-  auto made = world::World::make({});
-  EXPECT_TRUE(made.ok()) << made.status().message();
-  if (!made.ok()) return out;
-  world::World w = std::move(made).value();
-  world::Renderer r(w);
-  Intrinsics k;
-  k.fx = r.camera().fx, k.fy = r.camera().fy, k.cx = r.camera().cx, k.cy = r.camera().cy;
-  k.calibrated = true;
+  std::optional<world::World> w = street_world();
+  if (!w) return out;
+  world::Renderer r(*w);
+  Intrinsics k = intrinsics_of(r);
   Localiser loc(vocabulary(), FeatureParams{}, LocaliserParams{});
   world::ForayOptions o;
   o.street = street, o.condition = condition, o.frames = frames, o.spacing = spacing, o.seed = 7;
-  auto plan = world::plan_foray(w, o);
+  auto plan = world::plan_foray(*w, o);
   EXPECT_TRUE(plan.ok());
   if (!plan.ok()) return out;
   for (size_t i = 0; i < plan->frames.size(); ++i) {
@@ -457,35 +477,20 @@ TEST(Localiser, EbnRecordsTheAppearanceScoreOfANewExperience) {
 std::vector<Node> robot_map(const char* street, const char* condition, uint64_t plan_seed, uint64_t seed,
                             const char* agent, ExperienceOptions eo = {}) {
   std::vector<Node> out;
-  auto made = world::World::make({});
-  EXPECT_TRUE(made.ok()) << made.status().message();
-  if (!made.ok()) return out;
-  world::World w = std::move(made).value();
-  world::Renderer r(w);
-  Intrinsics k;
-  k.fx = r.camera().fx, k.fy = r.camera().fy, k.cx = r.camera().cx, k.cy = r.camera().cy;
-  k.calibrated = true;
+  std::optional<world::World> w = street_world();
+  if (!w) return out;
+  world::Renderer r(*w);
+  Intrinsics k = intrinsics_of(r);
   world::ForayOptions o;
   o.street = street, o.condition = condition, o.seed = plan_seed;
-  auto plan = world::plan_foray(w, o);
+  auto plan = world::plan_foray(*w, o);
   EXPECT_TRUE(plan.ok());
   if (!plan.ok()) return out;
   Localiser none(vocabulary(), FeatureParams{}, LocaliserParams{});
   eo.agent = agent;
   eo.seed = seed;
   Foray foray(none, eo);
-  for (size_t i = 0; i < plan->frames.size(); ++i) {
-    cv::Mat depth;
-    cv::Mat g = r.render(*plan, i, &depth);
-    ForayFrame fr;
-    fr.view = none.make_view(g, k, &depth, nullptr);
-    fr.name = std::to_string(i);
-    if (i) fr.odometry = plan->frames[i].odometry;
-    fr.product = plan->frames[i].product;
-    fr.time = double(i);
-    set_truth(fr.quality, plan->frames[i].world_from_camera);
-    foray.step(std::move(fr));
-  }
+  for (size_t i = 0; i < plan->frames.size(); ++i) foray.step(foray_frame(none, r, *plan, i, k));
   for (auto& ins : foray.patch().inserts) {
     Node n = ins.node;
     EXPECT_TRUE(canonicalize(n).ok());
