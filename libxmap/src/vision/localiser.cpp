@@ -149,7 +149,16 @@ std::optional<std::pair<uint32_t, Pose>> solve_pnp(const std::vector<cv::Point3f
   cv::Matx33d K = camera_matrix(camera);
   cv::Mat rvec, tvec;
   std::vector<int> inl;
-  bool ok = cv::solvePnPRansac(obj, img, K, cv::noArray(), rvec, tvec, false, static_cast<int>(p.ransac_iterations),
+  // A candidate is accepted at min_inliers, so RANSAC needs only the iterations that find an
+  // all-inlier sample (AP3P: 4 points) with ransac_confidence when that share of the points
+  // are inliers; a view with a greater share finds it sooner. A failing candidate (a
+  // look-alike, most of the index's candidates in a big map) ran all ransac_iterations before:
+  // against 20,000 nodes 2.49 ms each, 0.85 ms so (bench_localise).
+  const double w = double(p.min_inliers) / double(obj.size());
+  const double need = w > 0 ? std::ceil(std::log(1 - p.ransac_confidence) / std::log(1 - std::pow(w, 4)))
+                            : double(p.ransac_iterations);
+  const int iterations = static_cast<int>(std::clamp(need, 1.0, double(p.ransac_iterations)));
+  bool ok = cv::solvePnPRansac(obj, img, K, cv::noArray(), rvec, tvec, false, iterations,
                                p.reprojection_error, p.ransac_confidence, inl, cv::SOLVEPNP_AP3P);
   if (!ok || inl.size() < 6) return std::nullopt;
   std::vector<cv::Point3f> o2;
