@@ -17,6 +17,7 @@
 #include <iterator>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <thread>
 
 #include <fmt/format.h>
@@ -281,6 +282,7 @@ MergeFigures merge_street(const world::World& w, const world::Renderer& renderer
   auto next = make_frames(w, renderer, none, oc);
   out.next = next.size();
   const Localiser* maps[3] = {&la, &lb, &lm};
+  std::vector<std::optional<Uuid>> by_a(next.size());  // the node a's map localised each frame at
   for (int k = 0; k < 3; ++k) {
     ExperienceOptions eo;
     eo.record = false;
@@ -288,9 +290,10 @@ MergeFigures merge_street(const world::World& w, const world::Renderer& renderer
     for (size_t i = 0; i < next.size(); ++i) {
       Localisation l = maps[k]->localise(next[i].view);
       out.reloc[k] += l.ok;
-      if (k == 0 && l.ok && !lm.localise(next[i].view).ok) {
+      if (k == 0 && l.ok) by_a[i] = l.node;
+      if (k == 2 && !l.ok && by_a[i]) {
         ++out.lost;  // a's map localised the frame, the merge does not
-        out.lost_superseded += !lm.contains(l.node);
+        out.lost_superseded += !lm.contains(*by_a[i]);
       }
       ForayFrame f;
       f.view = next[i].view;
