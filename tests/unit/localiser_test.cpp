@@ -472,6 +472,54 @@ TEST(Localiser, EbnRecordsTheAppearanceScoreOfANewExperience) {
   }
 }
 
+// γ under the inliers policy is the quality of egomotion estimation at a node: the inliers of
+// the visual odometry between its frame and the one before (the one after, for a foray's first
+// frame), measured even where odometry is given. It was the node's count of features with a 3D
+// point, which the feature cap makes about the same for every frame, and a little higher for
+// noisy dusk frames (bench_localise's merge: 1000 at dusk against 969-998 by day).
+TEST(Localiser, EbnRecordsTheVisualOdometryInliersOfANewExperience) {
+  auto vocab = vocabulary();
+  ASSERT_TRUE(vocab);
+  std::optional<world::World> w = street_world();
+  ASSERT_TRUE(w);
+  world::Renderer r(*w);
+  Intrinsics k = intrinsics_of(r);
+  world::ForayOptions o;
+  o.street = "ST-ANNES", o.condition = "dusk", o.frames = 40, o.seed = 12;
+  auto plan = world::plan_foray(*w, o);
+  ASSERT_TRUE(plan.ok());
+  Localiser none(vocab, FeatureParams{}, LocaliserParams{});
+  ExperienceOptions eo;
+  eo.agent = "robot";
+  eo.seed = 3;
+  Foray foray(none, eo);
+  std::vector<View> views;
+  std::vector<size_t> added_at;
+  for (size_t i = 0; i < plan->frames.size(); ++i) {
+    ForayFrame f = foray_frame(none, r, *plan, i, k);
+    views.push_back(f.view);
+    if (foray.step(std::move(f)).added) added_at.push_back(i);
+  }
+  PatchInput p = foray.patch();
+  ASSERT_EQ(p.inserts.size(), added_at.size());
+  ASSERT_GE(added_at.size(), 3u);
+  ASSERT_EQ(added_at[0], 0u);
+  for (size_t j = 0; j < added_at.size(); ++j) {
+    const size_t i = added_at[j];
+    Verification v = i ? verify(views[i], views[i - 1], none.params()) : verify(views[1], views[0], none.params());
+    const Node& n = p.inserts[j].node;
+    SCOPED_TRACE(testing::Message() << "node at frame " << i);
+    EXPECT_GT(v.inliers, 0u);
+    EXPECT_EQ(n.quality.at("vo_inliers"), double(v.inliers));
+    EXPECT_NE(n.quality.at("vo_inliers"), double(n.landmarks.size()));
+  }
+  // A foray of one frame has no egomotion to measure.
+  Foray single(none, eo);
+  ForayFrame f = foray_frame(none, r, *plan, 0, k);
+  ASSERT_TRUE(single.step(std::move(f)).added);
+  EXPECT_EQ(single.patch().inserts.at(0).node.quality.at("vo_inliers"), 0.0);
+}
+
 // A robot's map of one foray by EBN from nothing (bench_localise's merge section): the new
 // nodes, canonical, with their ground truth.
 std::vector<Node> robot_map(const char* street, const char* condition, uint64_t plan_seed, uint64_t seed,

@@ -53,10 +53,12 @@ FrameOutcome Foray::step(ForayFrame frame) {
   out.name = frame.name;
   // Odometry: given, else visual odometry against the previous frame (metric where depth
   // gave 3D points; otherwise up to scale, taken as unit length).
+  std::optional<uint32_t> vo_inliers;  // of the visual odometry from the previous frame
   if (frame.odometry) {
     out.odometry = *frame.odometry;
   } else if (previous_) {
     Verification v = verify(frame.view, *previous_, loc_.params());
+    vo_inliers = v.inliers;
     if (v.inliers >= loc_.params().min_inliers) {
       out.odometry = v.pose;
       out.odometry_metric = v.metric;
@@ -64,8 +66,19 @@ FrameOutcome Foray::step(ForayFrame frame) {
       out.odometry_metric = false;  // lost: assume standing still rather than invent motion
     }
   }
+  // γ under the inliers policy is the quality of egomotion estimation at a node (the paper's
+  // "stereo match inlier counts on the map frames"): the inliers of the visual odometry
+  // between its frame and a neighbouring one. Measured here, even when odometry was given,
+  // but only for frames that become nodes.
+  auto egomotion_inliers = [&]() -> double {
+    if (!vo_inliers) vo_inliers = verify(frame.view, *previous_, loc_.params()).inliers;
+    return static_cast<double>(*vo_inliers);
+  };
+  // A node at the first frame had no frame before it: the step out of it counts.
+  if (vo_pending_ && previous_) added_[*vo_pending_].quality["vo_inliers"] = egomotion_inliers();
+  vo_pending_.reset();
+  const bool first = !previous_;
   out.travelled = out.odometry.translation.norm();
-  previous_ = frame.view;
   anchor_from_current_ = compose(anchor_from_current_, out.odometry);
   last_from_current_ = compose(last_from_current_, out.odometry);
   since_localised_ += out.travelled;
@@ -140,9 +153,13 @@ FrameOutcome Foray::step(ForayFrame frame) {
       if (std::isfinite(p.x()) && std::isfinite(p.y()) && std::isfinite(p.z()) && p.z() > 0)
         n.landmarks.push_back({i, p});
     }
-    // γ under the inliers policy (and the market's price): the features a visual odometry
-    // could track at this node, those with a 3D point, unless the caller measured VO itself.
-    if (!n.quality.count("vo_inliers")) n.quality["vo_inliers"] = static_cast<double>(n.landmarks.size());
+    // γ under the inliers policy (and the market's price), unless the caller measured it.
+    bool pending = false;
+    if (!n.quality.count("vo_inliers")) {
+      if (first)
+        pending = true;  // 0 unless a next frame comes
+      n.quality["vo_inliers"] = first ? 0.0 : egomotion_inliers();
+    }
     // γ under the appearance policy: the paper's "appearance similarity (FAB-MAP match scores
     // from candidate to map)", the best tf-idf score of this frame against the map it failed
     // to localise in (0 in an empty map).
@@ -158,6 +175,7 @@ FrameOutcome Foray::step(ForayFrame frame) {
     out.added = true;
     out.node = n.id;
     own_.add(n);
+    if (pending) vo_pending_ = added_.size();
     added_index_[n.id] = added_.size();
     added_.push_back(std::move(n));
     anchor_ = out.node;
@@ -167,6 +185,7 @@ FrameOutcome Foray::step(ForayFrame frame) {
   }
   out.dropout = since_localised_;
   outcomes_.push_back(out);
+  previous_ = std::move(frame.view);
   return out;
 }
 

@@ -22,8 +22,9 @@ struct ForayFrame {
   std::optional<Pose> odometry;  // this frame's pose in the previous frame's (p_prev = T p_this)
   std::optional<std::string> product;
   std::optional<double> time;
-  // Extra figures for a new node (e.g. truth_*). A new node also gets "vo_inliers", its
-  // features with a 3D point (γ of the inliers policy), unless this names one.
+  // Extra figures for a new node (e.g. truth_*). A new node also gets "vo_inliers" (γ of the
+  // inliers policy), the inliers of the visual odometry between its frame and the one before
+  // (after, for a foray's first frame; 0 if there is none), unless this names one.
   std::map<std::string, double> quality;
 };
 
@@ -93,6 +94,7 @@ class Foray {
   std::map<Uuid, size_t> added_index_;
   std::map<Uuid, uint64_t> visits_;
   std::optional<View> previous_;
+  std::optional<size_t> vo_pending_;  // a node at the first frame awaits its "vo_inliers"
   std::optional<Uuid> anchor_;  // the node the robot was last at
   Pose anchor_from_current_;    // the current frame's pose in the anchor's frame
   double since_anchor_ = 0;     // metres driven since
