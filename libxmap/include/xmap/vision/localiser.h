@@ -81,9 +81,12 @@ struct LocaliserParams {
   // one. Of a matched pair one node is superseded, and the one kept must still serve the
   // frames the other did; with pairs up to max_offset apart, merges of robots that drove one
   // street thinned its map to about one robot's node count with gaps between them, and trading
-  // lost to EBN (README, case study 3). Half of max_offset: a frame within it of the superseded
-  // node is within max_offset of the one kept. Non-metric poses are not bounded.
-  float same_place = 4.0f;  // metres
+  // lost to EBN (README, case study 3). 2 m is the tolerance of a correct localisation (a pose
+  // further off is a false one), so nodes further apart are two places: at 4 m (half of
+  // max_offset, the value before) bench_localise's merge superseded nodes whose frames the
+  // node kept did not serve under another condition, and admitted a false pair 2.9 m apart.
+  // Non-metric poses are not bounded.
+  float same_place = 2.0f;  // metres
   // Γ_M's pair also needs this share of its ratio-test matches to be inliers. A look-alike
   // facade down the street (the world's repeated window grids) passes PnP with 30-40 inliers
   // of 80-90 matches, the rest of the view disagreeing; frames of one place agree far more.
