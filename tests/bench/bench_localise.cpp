@@ -157,16 +157,19 @@ ForayResult drive(const Localiser& map, const std::map<Uuid, Node>& known, const
 
 struct MergeFigures {
   size_t a_nodes = 0, b_nodes = 0, bad_edges = 0, candidates = 0, pairs = 0, correct = 0, truth_pairs = 0,
-         found = 0, live = 0, next = 0, lost = 0, lost_superseded = 0;
+         found = 0, near = 0, live = 0, next = 0, lost = 0, lost_superseded = 0;
   size_t reloc[3] = {0, 0, 0}, driving[3] = {0, 0, 0};  // frames of the next foray: a, b, the merge
+  size_t reloc_keep_a = 0;  // relocalised by a's nodes and b's unpaired ones (γ always keeping a's)
   double pct(size_t k) const { return next ? 100.0 * double(k) / double(next) : 0; }
   double precision() const { return pairs ? double(correct) / double(pairs) : 1.0; }
   double recall() const { return truth_pairs ? double(found) / double(truth_pairs) : 1.0; }
   void add(const MergeFigures& o) {
     a_nodes += o.a_nodes, b_nodes += o.b_nodes, bad_edges += o.bad_edges, candidates += o.candidates;
     pairs += o.pairs, correct += o.correct, truth_pairs += o.truth_pairs, found += o.found, live += o.live;
+    near += o.near;
     next += o.next, lost += o.lost, lost_superseded += o.lost_superseded;
     for (int i = 0; i < 3; ++i) reloc[i] += o.reloc[i], driving[i] += o.driving[i];
+    reloc_keep_a += o.reloc_keep_a;
   }
 };
 
@@ -229,6 +232,9 @@ MergeFigures merge_street(const world::World& w, const world::Renderer& renderer
                  (truth_of(small_n).translation - truth_of(great_n).translation).norm());
     }
   }
+  // Correct pairs are not all of nodes within 2 m and 10°: the two robots' headings differ.
+  for (const MatchPair& m : pairs)
+    out.near += (truth_of(a.nodes[m.a]).translation - truth_of(b.nodes[m.b]).translation).norm() <= 2.0;
   // Pairs ground truth says show one place: within 2 m and 10° (the localiser's own
   // tolerance), so that both nodes see mostly the same facades.
   for (size_t i = 0; i < a.nodes.size(); ++i)
@@ -279,7 +285,18 @@ MergeFigures merge_street(const world::World& w, const world::Renderer& renderer
     return Status::Ok();
   });
   if (!s.ok()) throw bench::Error(s.message());
+  // What a choice policy that knew the next foray is overcast, nearer day than dusk, could
+  // keep: every node of a, and the nodes of b that no pair matched.
+  Localiser lka(vocab, FeatureParams{}, LocaliserParams{});
+  {
+    std::vector<bool> paired(b.nodes.size());
+    for (const MatchPair& m : pairs) paired[m.b] = true;
+    for (const Node& n : a.nodes) lka.add(n);
+    for (size_t j = 0; j < b.nodes.size(); ++j)
+      if (!paired[j]) lka.add(b.nodes[j]);
+  }
   auto next = make_frames(w, renderer, none, oc);
+  for (const Frame& f : next) out.reloc_keep_a += lka.localise(f.view).ok;
   out.next = next.size();
   const Localiser* maps[3] = {&la, &lb, &lm};
   std::vector<std::optional<Uuid>> by_a(next.size());  // the node a's map localised each frame at
@@ -576,13 +593,14 @@ int main(int argc, char** argv) {
       const MergeFigures* figures[3] = {&sets[0], &sets[1], &all};
       for (int k = 0; k < 3; ++k) {
         const MergeFigures& f = *figures[k];
-        fmt::print("{}: {} pairs, {} correct: precision {:.1f}%; recall {:.1f}% of {} pairs within 2 m / 10 degrees; "
+        fmt::print("{}: {} pairs, {} correct ({} of nodes within 2 m by ground truth): precision {:.1f}%; recall {:.1f}% of {} pairs within 2 m / 10 degrees; "
                    "{} map edges more than 1 m off; the next foray relocalising {:.1f}% / {:.1f}% / {:.1f}% "
                    "(a / b / merge), driving {:.1f}% / {:.1f}% / {:.1f}%; of the {} frames a localises and the merge "
-                   "does not, a's node was superseded at {}\n",
-                   names[k], f.pairs, f.correct, 100 * f.precision(), 100 * f.recall(), f.truth_pairs, f.bad_edges,
+                   "does not, a's node was superseded at {}; keeping a's node of every pair would relocalise "
+                   "{:.1f}%\n",
+                   names[k], f.pairs, f.correct, f.near, 100 * f.precision(), 100 * f.recall(), f.truth_pairs, f.bad_edges,
                    f.pct(f.reloc[0]), f.pct(f.reloc[1]), f.pct(f.reloc[2]), f.pct(f.driving[0]), f.pct(f.driving[1]),
-                   f.pct(f.driving[2]), f.lost, f.lost_superseded);
+                   f.pct(f.driving[2]), f.lost, f.lost_superseded, f.pct(f.reloc_keep_a));
       }
       fmt::print("targets: precision >= 99%: {}; the merge localises the next foray at least as well as either map "
                  "alone: {}\n",
