@@ -160,6 +160,7 @@ struct MergeFigures {
          found = 0, near = 0, live = 0, next = 0, lost = 0, lost_superseded = 0;
   size_t reloc[3] = {0, 0, 0}, driving[3] = {0, 0, 0};  // frames of the next foray: a, b, the merge
   size_t reloc_keep_a = 0;  // relocalised by a's nodes and b's unpaired ones (γ always keeping a's)
+  size_t reloc_seq[2] = {0, 0};  // by EBN in sequence: b's foray recorded on a's map, a's on b's
   double pct(size_t k) const { return next ? 100.0 * double(k) / double(next) : 0; }
   double precision() const { return pairs ? double(correct) / double(pairs) : 1.0; }
   double recall() const { return truth_pairs ? double(found) / double(truth_pairs) : 1.0; }
@@ -170,6 +171,7 @@ struct MergeFigures {
     next += o.next, lost += o.lost, lost_superseded += o.lost_superseded;
     for (int i = 0; i < 3; ++i) reloc[i] += o.reloc[i], driving[i] += o.driving[i];
     reloc_keep_a += o.reloc_keep_a;
+    reloc_seq[0] += o.reloc_seq[0], reloc_seq[1] += o.reloc_seq[1];
   }
 };
 
@@ -206,8 +208,9 @@ MergeFigures merge_street(const world::World& w, const world::Renderer& renderer
   ob.seed = seed + 1;
   oc.condition = "overcast";
   oc.seed = seed + 2;
-  ForayResult a = drive(none, nobody, make_frames(w, renderer, none, oa), "robot-a", seed + 10, true);
-  ForayResult b = drive(none, nobody, make_frames(w, renderer, none, ob), "robot-b", seed + 11, true);
+  const std::vector<Frame> fa = make_frames(w, renderer, none, oa), fb = make_frames(w, renderer, none, ob);
+  ForayResult a = drive(none, nobody, fa, "robot-a", seed + 10, true);
+  ForayResult b = drive(none, nobody, fb, "robot-b", seed + 11, true);
   out.a_nodes = a.nodes.size();
   out.b_nodes = b.nodes.size();
   out.bad_edges = bad_edges(a.nodes) + bad_edges(b.nodes);
@@ -297,6 +300,17 @@ MergeFigures merge_street(const world::World& w, const world::Renderer& renderer
   }
   auto next = make_frames(w, renderer, none, oc);
   for (const Frame& f : next) out.reloc_keep_a += lka.localise(f.view).ok;
+  // No trade at all: the second robot records its foray by EBN on the first one's map, in
+  // either order. EBN adds a node only where it cannot localise.
+  for (int k = 0; k < 2; ++k) {
+    const ForayResult& first = k ? b : a;
+    Localiser seq(vocab, FeatureParams{}, LocaliserParams{});
+    std::map<Uuid, Node> known;
+    for (const Node& n : first.nodes) seq.add(n), known.emplace(n.id, n);
+    ForayResult second = drive(seq, known, k ? fa : fb, k ? "robot-a" : "robot-b", seed + 12 + k, true);
+    for (const Node& n : second.nodes) seq.add(n);
+    for (const Frame& f : next) out.reloc_seq[k] += seq.localise(f.view).ok;
+  }
   out.next = next.size();
   const Localiser* maps[3] = {&la, &lb, &lm};
   std::vector<std::optional<Uuid>> by_a(next.size());  // the node a's map localised each frame at
@@ -597,10 +611,11 @@ int main(int argc, char** argv) {
                    "{} map edges more than 1 m off; the next foray relocalising {:.1f}% / {:.1f}% / {:.1f}% "
                    "(a / b / merge), driving {:.1f}% / {:.1f}% / {:.1f}%; of the {} frames a localises and the merge "
                    "does not, a's node was superseded at {}; keeping a's node of every pair would relocalise "
-                   "{:.1f}%\n",
+                   "{:.1f}%; EBN recording b's foray on a's map, a's on b's: {:.1f}% / {:.1f}%\n",
                    names[k], f.pairs, f.correct, f.near, 100 * f.precision(), 100 * f.recall(), f.truth_pairs, f.bad_edges,
                    f.pct(f.reloc[0]), f.pct(f.reloc[1]), f.pct(f.reloc[2]), f.pct(f.driving[0]), f.pct(f.driving[1]),
-                   f.pct(f.driving[2]), f.lost, f.lost_superseded, f.pct(f.reloc_keep_a));
+                   f.pct(f.driving[2]), f.lost, f.lost_superseded, f.pct(f.reloc_keep_a),
+                   f.pct(f.reloc_seq[0]), f.pct(f.reloc_seq[1]));
       }
       fmt::print("targets: precision >= 99%: {}; the merge localises the next foray at least as well as either map "
                  "alone: {}\n",
