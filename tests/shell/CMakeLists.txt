@@ -28,8 +28,20 @@ set(XMAP_SHELL_TESTS
   t3300-signed
   t3400-malicious
 )
+# Seconds the longest take under the sanitizers on 2 cores (build-asan's CTestCostData.txt,
+# 2026-12-24). `ctest -j` starts tests in descending COST; a fresh clone has no cost data of its
+# own, so without these the longest, numbered last, started last and ran alone at the end.
+set(cost_t2750-case-studies 485)
+set(cost_t2700-fleet 452)
+set(cost_t2800-central-load 300)
+set(cost_t1200-bad-input 186)
+set(cost_t3200-io-faults 144)
+set(cost_t3000-crash 120)
 foreach(t ${XMAP_SHELL_TESTS})
   add_test(NAME shell/${t} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${t}.sh)
   set_tests_properties(shell/${t} PROPERTIES
     ENVIRONMENT "XMAP=$<TARGET_FILE:xmap_exe>;XMAP_SOURCE_DIR=${PROJECT_SOURCE_DIR};XMAP_FAULTINJECT=$<TARGET_FILE:xmap_faultinject>")
+  if(DEFINED cost_${t})
+    set_tests_properties(shell/${t} PROPERTIES COST ${cost_${t}})
+  endif()
 endforeach()
