@@ -18,14 +18,15 @@ void setup_remote(CLI::App& app, Context& ctx) {
   CLI::App* add = cmd->add_subcommand("add", "Add a peer");
   add->add_option("NAME", a->name, "Name of the peer")->required();
   add->add_option("URL", a->url, "Path, file://, git:// or ssh URL")->required();
+  // Adding and removing write the config and (remove) refs: they take turns with other writers.
   add->callback([a, &ctx] {
-    auto repo = open_repository(ctx);
+    auto repo = open_repository_for_write(ctx);
     ctx.exit_code = repo.ok() ? report(ctx, remote_add(repo->git_dir(), a->name, a->url)) : report(ctx, repo.status());
   });
   CLI::App* remove = cmd->add_subcommand("remove", "Remove a peer and its remote-tracking refs");
   remove->add_option("NAME", a->name, "Name of the peer")->required();
   remove->callback([a, &ctx] {
-    auto repo = open_repository(ctx);
+    auto repo = open_repository_for_write(ctx);
     ctx.exit_code = repo.ok() ? report(ctx, remote_remove(repo->git_dir(), a->name)) : report(ctx, repo.status());
   });
   CLI::App* list = cmd->add_subcommand("list", "List peers: NAME URL");

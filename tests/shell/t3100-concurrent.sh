@@ -83,6 +83,29 @@ test_expect_success 'a writer that cannot get the lock in time fails, says who h
 	xmap -C a.xmap show --json HEAD >/dev/null
 '
 
+test_expect_success 'xmap remote add and remove wait for the writer lock too' '
+	git -C a.xmap config xmap.lockTimeout 0.3 &&
+	{ flock a.xmap/xmap-writer sleep 2 </dev/null 5>&- & } &&
+	sleep 0.3 &&
+	test_must_fail --code=1 xmap -C a.xmap remote add late "$TRASH/a.xmap" 2>err &&
+	grep "^error: another xmap process" err &&
+	test_must_fail git -C a.xmap config remote.late.url &&
+	git -C a.xmap config xmap.lockTimeout 10 &&
+	xmap -C a.xmap remote add late "$TRASH/a.xmap" &&
+	wait &&
+	test "$(git -C a.xmap config remote.late.url)" = "$TRASH/a.xmap" &&
+	{ flock a.xmap/xmap-writer sleep 2 </dev/null 5>&- & } &&
+	sleep 0.3 &&
+	git -C a.xmap config xmap.lockTimeout 0.3 &&
+	test_must_fail --code=1 xmap -C a.xmap remote remove late 2>err &&
+	grep "^error: another xmap process" err &&
+	git -C a.xmap config remote.late.url &&
+	wait &&
+	xmap -C a.xmap remote remove late &&
+	test_must_fail git -C a.xmap config remote.late.url &&
+	git -C a.xmap config --unset xmap.lockTimeout
+'
+
 test_expect_success 'a bad xmap.lockTimeout is refused before anything is written' '
 	repo_snapshot a.xmap before &&
 	git -C a.xmap config xmap.lockTimeout soon &&
