@@ -83,10 +83,15 @@ test_expect_success 'a writer that cannot get the lock in time fails, says who h
 	xmap -C a.xmap show --json HEAD >/dev/null
 '
 
+# hold_lock REPO SECONDS: holds REPO's writer lock in the background, returning once it is held.
+hold_lock() {
+	{ flock "$1/xmap-writer" sleep "$2" </dev/null 5>&- & } &&
+	while flock -n "$1/xmap-writer" true; do sleep 0.05; done
+}
+
 test_expect_success 'xmap remote add and remove wait for the writer lock too' '
 	git -C a.xmap config xmap.lockTimeout 0.3 &&
-	{ flock a.xmap/xmap-writer sleep 2 </dev/null 5>&- & } &&
-	sleep 0.3 &&
+	hold_lock a.xmap 4 &&
 	test_must_fail --code=1 xmap -C a.xmap remote add late "$TRASH/a.xmap" 2>err &&
 	grep "^error: another xmap process" err &&
 	test_must_fail git -C a.xmap config remote.late.url &&
@@ -94,14 +99,14 @@ test_expect_success 'xmap remote add and remove wait for the writer lock too' '
 	xmap -C a.xmap remote add late "$TRASH/a.xmap" &&
 	wait &&
 	test "$(git -C a.xmap config remote.late.url)" = "$TRASH/a.xmap" &&
-	{ flock a.xmap/xmap-writer sleep 2 </dev/null 5>&- & } &&
-	sleep 0.3 &&
 	git -C a.xmap config xmap.lockTimeout 0.3 &&
+	hold_lock a.xmap 4 &&
 	test_must_fail --code=1 xmap -C a.xmap remote remove late 2>err &&
 	grep "^error: another xmap process" err &&
 	git -C a.xmap config remote.late.url &&
-	wait &&
+	git -C a.xmap config xmap.lockTimeout 10 &&
 	xmap -C a.xmap remote remove late &&
+	wait &&
 	test_must_fail git -C a.xmap config remote.late.url &&
 	git -C a.xmap config --unset xmap.lockTimeout
 '
