@@ -3,7 +3,8 @@
 # lint, the fuzz corpus replays, the examples and the benchmarks' smoke runs; then it builds
 # xmap again with AddressSanitizer and UndefinedBehaviorSanitizer and runs the unit tests, the
 # replays and every shell (end-to-end) test under them (README, "Reliability"). The shell
-# tests run only there: the sanitized tree runs the same commands and checks more, and a second
+# tests run only there (but the case-study scripts' test, an example: tests/shell/CMakeLists.txt
+# says why): the sanitized tree runs the same commands and checks more, and a second
 # run of them in the normal tree cost CI about 5 minutes. Installs the Debian packages it needs
 # first. CI runs exactly this. XMAP_SKIP_SANITIZERS=1 skips the second tree and runs every test
 # in the normal one.
@@ -11,7 +12,10 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 sh "$here/scripts/install-deps.sh"
 build=${XMAP_BUILD_DIR:-$here/build}
-cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DXMAP_WERROR=ON
+# -O2 with line tables only (-g1), as the asan preset: full debug information made the largest
+# translation units take 65 s instead of 35 s, and a test's backtrace needs files and lines.
+cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DXMAP_WERROR=ON \
+	"-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -g1 -DNDEBUG" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O2 -g1 -DNDEBUG"
 cmake --build "$build"
 
 if [ "${XMAP_SKIP_SANITIZERS:-}" = 1 ]; then
@@ -19,7 +23,8 @@ if [ "${XMAP_SKIP_SANITIZERS:-}" = 1 ]; then
 	echo "sanitizers: skipped (XMAP_SKIP_SANITIZERS=1)"
 	exit 0
 fi
-# Unit tests, fuzz replays, man-page lint, the examples and the benchmarks' smoke runs.
+# Unit tests, fuzz replays, man-page lint, the examples (the case-study scripts' test among them:
+# tests/shell/CMakeLists.txt says why) and the benchmarks' smoke runs.
 ctest --test-dir "$build" --output-on-failure -j "$(nproc)" -E '^shell/'
 
 asan=${XMAP_ASAN_BUILD_DIR:-$here/build-asan}
@@ -36,7 +41,7 @@ export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 # Leaks inside third-party libraries, not ours (tests/lsan.supp says which).
 export LSAN_OPTIONS=suppressions=$here/tests/lsan.supp
 # Under the sanitizers: the unit tests, the fuzz corpus replays and every shell test; not the
-# two examples and the benchmarks' smoke runs (the normal tree's), whose commands the shell
-# tests run too.
+# examples and the benchmarks' smoke runs (the normal tree's), whose commands the shell tests
+# run too.
 ctest --test-dir "$asan" --output-on-failure -j "$(nproc)" \
 	-R '^(fuzz-replay/.*|[A-Z][A-Za-z0-9]*[.].*|shell/t[0-9].*)$'

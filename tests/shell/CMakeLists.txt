@@ -20,7 +20,6 @@ set(XMAP_SHELL_TESTS
   t2500-vision
   t2600-market
   t2700-fleet
-  t2750-case-studies
   t2800-central-load
   t3000-crash
   t3100-concurrent
@@ -31,7 +30,6 @@ set(XMAP_SHELL_TESTS
 # Seconds the longest take under the sanitizers on 2 cores (build-asan's CTestCostData.txt,
 # 2026-12-24). `ctest -j` starts tests in descending COST; a fresh clone has no cost data of its
 # own, so without these the longest, numbered last, started last and ran alone at the end.
-set(cost_t2750-case-studies 485)
 set(cost_t2700-fleet 452)
 set(cost_t2800-central-load 300)
 set(cost_t1200-bad-input 186)
@@ -45,3 +43,11 @@ foreach(t ${XMAP_SHELL_TESTS})
     set_tests_properties(shell/${t} PROPERTIES COST ${cost_${t}})
   endif()
 endforeach()
+
+# The case-study scripts of examples/, run on fleets of a few frames. It is named as an example,
+# not a shell test, so that scripts/test.sh runs it in the normal tree and not under the
+# sanitizers: its fleets run the code t2700 runs there, and under them it took 5 to 8 minutes of
+# CI's 36 (2026-12-24), against 1.5 in the normal tree. Its COST starts it first there.
+add_test(NAME example-case-studies COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/t2750-case-studies.sh)
+set_tests_properties(example-case-studies PROPERTIES COST 90
+  ENVIRONMENT "XMAP=$<TARGET_FILE:xmap_exe>;XMAP_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
