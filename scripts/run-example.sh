@@ -5,6 +5,7 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 sh "$here/scripts/install-deps.sh"
 build=${XMAP_BUILD_DIR:-$here/build}
-cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo
+# The default preset, as scripts/test.sh: the same tree, configured alike, builds once for both.
+cmake -S "$here" --preset default -B "$build"
 cmake --build "$build" --target xmap_exe xmap_vision_exe default_vocabulary
 XMAP="$build/xmap" bash "$here/examples/case-study-1.sh" --reduced "${XMAP_EXAMPLE_OUT:-case-study-1}"

@@ -12,10 +12,10 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 sh "$here/scripts/install-deps.sh"
 build=${XMAP_BUILD_DIR:-$here/build}
-# -O2 with line tables only (-g1), as the asan preset: full debug information made the largest
-# translation units take 65 s instead of 35 s, and a test's backtrace needs files and lines.
-cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DXMAP_WERROR=ON \
-	"-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -g1 -DNDEBUG" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O2 -g1 -DNDEBUG"
+# The default preset, as scripts/run-example.sh, so the two configure one tree alike: -O2 with
+# line tables only (-g1), since full debug information made the largest translation units take
+# 65 s instead of 35 s, and a test's backtrace needs files and lines.
+cmake -S "$here" --preset default -B "$build"
 cmake --build "$build"
 
 if [ "${XMAP_SKIP_SANITIZERS:-}" = 1 ]; then
